@@ -1,0 +1,278 @@
+"""Pinhole camera with Brown-Conrady (OpenCV) / Caltech-Bouguet lens distortion.
+
+The model, for a world point X (metres):
+
+    [xc, yc, zc] = M @ X + t                 world -> camera frame (`extrinsic` = [M | t], 3x4)
+    x = (xc / zc, yc / zc)                   normalised image plane, zc = the depth
+    xd = distort(x; k1, k2, p1, p2, k3)      OpenCV's Brown-Conrady model (= Bouguet's, k3 = kc(5))
+    (u, v, 1) = K @ (xd, 1)                  K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]], s = alpha_c * fx
+
+Pixels are 0-based: (u, v) = (column, row) and the centre of the top-left pixel is (0, 0). `M` need not
+be orthonormal: for AV16.3 it is K^-1 Pmat A^-1, which carries the alignment's similarity scale, so
+"depth" stays the projective depth of the corpus's calibration frame as the reference code defines it.
+
+Distortion calls kornia's `distort_points` on normalised coordinates (identity K, flattened points, so
+its batching trap cannot occur); the skew, which kornia ignores, is applied here. Undistortion uses
+Newton's method with the analytic Jacobian: the fixed-point iteration of Bouguet and kornia
+(`undistort_points`) leaves up to 6e-5 px after 20 steps in the corners of AV16.3's cam2, while Newton
+reaches 1e-13 px in 5 steps at about half the cost (measured; see tests/test_camera.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from kornia.geometry.calibration import distort_points
+
+from ._convert import as_tensor, returns_input_kind
+
+UNDISTORT_MAX_STEPS = 12
+"""Most Newton steps of the undistortion; it stops earlier once a step moves no point by > 1e-14."""
+
+
+class Camera:
+    """A calibrated camera: intrinsics `K` (3, 3), distortion `dist` (5,), extrinsic [M | t] (3, 4).
+
+    A camera is immutable once made. Parameters are float64 tensors; pass tensors with
+    ``requires_grad=True`` to differentiate any result with respect to them. All methods take numpy
+    arrays or torch tensors with any leading batch dimensions and return the same kind, in the input's
+    floating dtype (float32 or float64).
+    """
+
+    def __init__(
+        self,
+        K: Any,
+        dist: Any,
+        extrinsic: Any,
+        width: int,
+        height: int,
+        name: str = "",
+    ) -> None:
+        self.K = _checked_matrix(K, "K", (3, 3), torch.float64)
+        self.dist = _padded_distortion(dist)
+        self.extrinsic = _checked_matrix(extrinsic, "extrinsic", (3, 4), torch.float64)
+        if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+            raise ValueError(f"width, height: expected positive integers, got {width!r}, {height!r}")
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0 or self.K[2].detach().tolist() != [0.0, 0.0, 1.0]:
+            raise ValueError(f"K: expected fx > 0, fy > 0 and last row [0, 0, 1], got\n{self.K}")
+        if abs(float(torch.linalg.det(self.extrinsic[:, :3].detach()))) < 1e-12:
+            raise ValueError("extrinsic: the 3x3 part M of [M | t] is singular")
+        self.width = width
+        self.height = height
+        self.name = name
+
+    # --- constructors -------------------------------------------------------------------------------
+    @classmethod
+    def from_opencv(
+        cls, K: Any, dist: Any, R: Any, T: Any, width: int, height: int, name: str = ""
+    ) -> Camera:
+        """OpenCV / CAV3D model: X_cam = R X + T, dist = (k1, k2, p1, p2[, k3]) in OpenCV order."""
+        R = _checked_matrix(R, "R", (3, 3), torch.float64)
+        T = as_tensor(T, "T", torch.float64).reshape(-1)
+        if T.shape != (3,):
+            raise ValueError(f"T: expected 3 values, got shape {tuple(T.shape)}")
+        return cls(K, dist, torch.cat([R, T[:, None]], dim=1), width, height, name)
+
+    @classmethod
+    def from_pmat(
+        cls,
+        pmat: Any,
+        K: Any,
+        kc: Any,
+        alpha_c: float,
+        align: Any,
+        width: int,
+        height: int,
+        name: str = "",
+        one_based: bool = True,
+    ) -> Camera:
+        """AV16.3 / Bouguet model: Pmat = K [R t] (3, 4) in the calibration frame, `align` (4, 4) maps it
+        to the world frame, kc = (k1, k2, p1, p2[, k5]), skew alpha_c.
+
+        With ``one_based=True`` (the corpus's MATLAB convention) K's principal point is moved by -1 px so
+        that the camera speaks 0-based pixels; the extrinsic K^-1 Pmat A^-1 is unchanged by that shift.
+        """
+        pmat = _checked_matrix(pmat, "Pmat", (3, 4), torch.float64)
+        K = _checked_matrix(K, "K", (3, 3), torch.float64).clone()
+        align = _checked_matrix(align, "align", (4, 4), torch.float64)
+        if abs(float(torch.linalg.det(align))) < 1e-12:
+            raise ValueError("align: the 4x4 alignment matrix is singular")
+        extrinsic = torch.linalg.solve(K, pmat) @ torch.linalg.inv(align)
+        K[0, 1] = float(alpha_c) * K[0, 0]
+        if one_based:
+            K[0, 2] -= 1.0
+            K[1, 2] -= 1.0
+        return cls(K, kc, extrinsic, width, height, name)
+
+    # --- geometry -----------------------------------------------------------------------------------
+    @property
+    def center(self) -> torch.Tensor:
+        """Optical centre in world coordinates, (3,) metres."""
+        M, t = self.extrinsic[:, :3], self.extrinsic[:, 3]
+        return -torch.linalg.solve(M, t)
+
+    @functools.cached_property
+    def valid_radius(self) -> float:
+        """Largest normalised radius where the radial distortion r·(1 + k1 r² + k2 r⁴ + k3 r⁶) still
+        increases; beyond it the model folds back and a far-off-axis point would land inside the image."""
+        k1, k2, _, _, k3 = (float(v) for v in self.dist.detach())
+        # d/dr [r (1 + k1 r^2 + k2 r^4 + k3 r^6)] = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 with s = r^2
+        roots = np.roots([c if abs(c) > 1e-12 else 0.0 for c in (7 * k3, 5 * k2, 3 * k1, 1.0)])
+        positive = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0]
+        return math.sqrt(min(positive)) if positive else math.inf
+
+    @returns_input_kind
+    def depth(self, points: Any) -> torch.Tensor:
+        """Camera-frame z of world points: (..., 3) -> (...), metres."""
+        X = _points(points, "points", 3)
+        E = self.extrinsic.to(X.dtype)
+        return X @ E[2, :3] + E[2, 3]
+
+    @returns_input_kind
+    def project(self, points: Any) -> torch.Tensor:
+        """World points (..., 3) metres -> pixels (..., 2).
+
+        NaN where the depth is ≤ 0 (behind the camera) or the point lies beyond `valid_radius`
+        (outside the field of view where the distortion model folds back).
+        """
+        X = _points(points, "points", 3)
+        K, dist, E = (p.to(X.dtype) for p in (self.K, self.dist, self.extrinsic))
+        Xc = X @ E[:, :3].T + E[:, 3]
+        z = Xc[..., 2:]
+        in_front = z > 0
+        x = Xc[..., :2] / torch.where(in_front, z, torch.ones_like(z))
+        inside = in_front & (x.square().sum(-1, keepdim=True) < self.valid_radius**2)
+        x = torch.where(inside, x, torch.zeros_like(x))
+        xd = distort_points(x.reshape(-1, 2), _EYE.to(X.dtype), dist).reshape(x.shape)
+        uv = xd @ K[:2, :2].T + K[:2, 2]
+        return torch.where(inside, uv, torch.full_like(uv, math.nan))
+
+    @returns_input_kind
+    def backproject(self, uv: Any, depth: Any) -> torch.Tensor:
+        """Pixels (..., 2) at camera-frame depths (...) metres -> world points (..., 3).
+
+        `depth` broadcasts against the pixels' leading dimensions; it must be finite and > 0. Pixels the
+        lens cannot image (outside the distortion's one-to-one region, never inside a real calibrated
+        image) give NaN.
+        """
+        uv = _points(uv, "uv", 2)
+        d = as_tensor(depth, "depth", uv.dtype)
+        _require_positive_depth(d)
+        rays = self._rays(uv)
+        M_inv, b = self._camera_to_world(uv.dtype)
+        return (d[..., None] * rays) @ M_inv.T + b
+
+    @returns_input_kind
+    def depth_planes(self, uv: Any, depths: Any) -> torch.Tensor:
+        """Back-project pixels (..., 2) at each of D depths (D,) -> world points (D, ..., 3).
+
+        The rays are undistorted once; each depth plane then costs one multiply-add per point.
+        """
+        uv = _points(uv, "uv", 2)
+        d = as_tensor(depths, "depths", uv.dtype)
+        if d.ndim != 1:
+            raise ValueError(f"depths: expected a 1-D list of depths, got shape {tuple(d.shape)}")
+        _require_positive_depth(d)
+        M_inv, b = self._camera_to_world(uv.dtype)
+        directions = self._rays(uv) @ M_inv.T
+        return d.reshape((-1,) + (1,) * directions.ndim) * directions + b
+
+    @returns_input_kind
+    def is_visible(self, points: Any) -> torch.Tensor:
+        """True for world points (..., 3) in front of the camera whose pixel lies inside the image,
+        i.e. -0.5 ≤ u ≤ width - 0.5 and -0.5 ≤ v ≤ height - 0.5 (pixel edges)."""
+        uv = self.project(as_tensor(points, "points"))
+        u, v = uv[..., 0], uv[..., 1]
+        return (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
+
+    # --- internals ----------------------------------------------------------------------------------
+    def _rays(self, uv: torch.Tensor) -> torch.Tensor:
+        """Pixels (..., 2) -> camera-frame rays (x, y, 1) (..., 3) with undistorted x, y."""
+        K, dist = self.K.to(uv.dtype), self.dist.to(uv.dtype)
+        y = (uv[..., 1] - K[1, 2]) / K[1, 1]
+        x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        xu = undistort_normalized(torch.stack([x, y], dim=-1), dist)
+        rays = torch.cat([xu, torch.ones_like(xu[..., :1])], dim=-1)
+        valid = torch.isfinite(xu).all(-1, keepdim=True) & (xu.square().sum(-1, keepdim=True) < self.valid_radius**2)
+        return torch.where(valid, rays, torch.full_like(rays, math.nan))
+
+    def _camera_to_world(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """(M^-1, -M^-1 t): X_world = M^-1 X_cam - M^-1 t."""
+        E = self.extrinsic.to(dtype)
+        M_inv = torch.linalg.inv(E[:, :3])
+        return M_inv, -(M_inv @ E[:, 3])
+
+    def __repr__(self) -> str:
+        fx, fy, cx, cy = (float(self.K[i, j]) for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+        return (
+            f"Camera({self.name!r}, {self.width}x{self.height}, fx={fx:.2f}, fy={fy:.2f}, "
+            f"cx={cx:.2f}, cy={cy:.2f}, dist={[round(float(v), 5) for v in self.dist]})"
+        )
+
+
+_EYE = torch.eye(3, dtype=torch.float64)
+
+
+def undistort_normalized(
+    xd: torch.Tensor, dist: torch.Tensor, max_steps: int = UNDISTORT_MAX_STEPS
+) -> torch.Tensor:
+    """Invert the Brown-Conrady distortion on normalised coordinates (..., 2) by Newton's method.
+
+    Starts from x = xd and solves distort(x) = xd with the analytic 2x2 Jacobian; differentiable
+    (autograd through the converged steps). `dist` = (k1, k2, p1, p2, k3).
+    """
+    k1, k2, p1, p2, k3 = dist.unbind()
+    tol = 1e-14 if xd.dtype == torch.float64 else 1e-7
+    x = xd
+    for _ in range(max_steps):
+        X, Y = x[..., 0], x[..., 1]
+        r2 = X * X + Y * Y
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        g = 2 * k1 + r2 * (4 * k2 + 6 * k3 * r2)  # d(radial)/dx = g * x
+        fx = X * radial + 2 * p1 * X * Y + p2 * (r2 + 2 * X * X) - xd[..., 0]
+        fy = Y * radial + p1 * (r2 + 2 * Y * Y) + 2 * p2 * X * Y - xd[..., 1]
+        a = radial + g * X * X + 2 * p1 * Y + 6 * p2 * X  # Jacobian [[a, b], [b, d]]
+        d = radial + g * Y * Y + 6 * p1 * Y + 2 * p2 * X
+        b = g * X * Y + 2 * p1 * X + 2 * p2 * Y
+        det = a * d - b * b
+        step = torch.stack([(d * fx - b * fy) / det, (a * fy - b * fx) / det], dim=-1)
+        x = x - step
+        if not bool(step.abs().max() > tol):
+            break
+    return x
+
+
+def _checked_matrix(x: Any, name: str, shape: tuple[int, int], dtype: torch.dtype) -> torch.Tensor:
+    m = as_tensor(x, name, dtype)
+    if tuple(m.shape) != shape:
+        raise ValueError(f"{name}: expected a {shape[0]}x{shape[1]} matrix, got shape {tuple(m.shape)}")
+    if not torch.isfinite(m).all():
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return m
+
+
+def _padded_distortion(dist: Any) -> torch.Tensor:
+    d = as_tensor(dist, "dist", torch.float64).reshape(-1)
+    if d.numel() not in (4, 5):
+        raise ValueError(f"dist: expected 4 or 5 coefficients (k1, k2, p1, p2[, k3]), got {d.numel()}")
+    if not torch.isfinite(d).all():
+        raise ValueError("dist: contains NaN or infinite values")
+    return torch.cat([d, d.new_zeros(5 - d.numel())]) if d.numel() == 4 else d
+
+
+def _points(x: Any, name: str, n: int) -> torch.Tensor:
+    t = as_tensor(x, name)
+    if t.ndim == 0 or t.shape[-1] != n:
+        raise ValueError(f"{name}: expected shape (..., {n}), got {tuple(t.shape)}")
+    if not torch.isfinite(t).all():
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return t
+
+
+def _require_positive_depth(d: torch.Tensor) -> None:
+    if not (torch.isfinite(d).all() and (d > 0).all()):
+        raise ValueError("depth: expected finite depths > 0 metres (camera-frame z)")

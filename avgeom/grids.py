@@ -1,0 +1,36 @@
+"""Pixel sampling grids: the paper's 3 px grid over the image or over a box.
+
+Grids have shape (ny, nx, 2): [row = y, col = x], (u, v) last, float64 pixels (0-based). Flatten with
+``grid.reshape(-1, 2)`` for a point list in row-major (y, then x) order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+def image_grid(width: int, height: int, step: float = 3.0) -> torch.Tensor:
+    """Grid over the whole image, ends inclusive: u = linspace(0, W - 1, W // step), likewise v.
+
+    360x288 at 3 px gives the reference's 120x96 = 11,520 points (3.017 x 3.021 px apart).
+    """
+    if width < 2 or height < 2 or step <= 0:
+        raise ValueError(f"image_grid: expected width, height >= 2 and step > 0, got {width}, {height}, {step}")
+    return _grid(0.0, 0.0, width - 1.0, height - 1.0, max(2, int(width // step)), max(2, int(height // step)))
+
+
+def box_grid(x0: float, y0: float, w: float, h: float, step: float = 3.0) -> torch.Tensor:
+    """Grid over the box [x0, x0 + w] x [y0, y0 + h] (pixels), ends inclusive, floor(size / step) points
+    per axis and at least 2 (a 120x120 box gives 40x40; boxes under 6 px still give a 2x2 grid)."""
+    if not (w > 0 and h > 0 and step > 0 and math.isfinite(x0 + y0 + w + h)):
+        raise ValueError(f"box_grid: expected a finite box with w, h > 0 and step > 0, got {(x0, y0, w, h)}")
+    return _grid(x0, y0, x0 + w, y0 + h, max(2, math.floor(w / step)), max(2, math.floor(h / step)))
+
+
+def _grid(u0: float, v0: float, u1: float, v1: float, nx: int, ny: int) -> torch.Tensor:
+    u = torch.linspace(u0, u1, nx, dtype=torch.float64)
+    v = torch.linspace(v0, v1, ny, dtype=torch.float64)
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    return torch.stack([uu, vv], dim=-1)
