@@ -1,0 +1,1 @@
+"""stnet: the STNet audio-visual speaker tracker, its data, training, evaluation and command line."""

@@ -1,0 +1,79 @@
+"""The sequence interface every reader (AV16.3, CAV3D, synthetic) provides.
+
+Clock: one per sequence, the audio clock. t = 0 s is audio sample 0; a camera's video frame k is at
+`frame_times(cam)[k]` seconds on that clock (so a camera's audio/video offset is `frame_times(cam)[0]`
+when the frames are regular). Pixels are 0-based, (u, v) = (column, row). World coordinates are the
+rig's, metres.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from avgeom import Rig
+
+
+@dataclass
+class GroundTruth:
+    """One person seen by one camera, one row per video frame of that camera. NaN = unknown."""
+
+    mouth3d: np.ndarray  # (F, 3) world metres
+    mouth2d: np.ndarray  # (F, 2) pixels
+    face_box: np.ndarray  # (F, 4) x, y, w, h pixels: top-left corner, width, height
+    visible: np.ndarray  # (F,) bool: the mouth is inside the image and not occluded (False if unknown)
+    speaking: np.ndarray  # (F,) float: 1 speaking, 0 silent, NaN unknown
+
+    def __post_init__(self) -> None:
+        n = len(self.mouth3d)
+        shapes = {"mouth3d": (n, 3), "mouth2d": (n, 2), "face_box": (n, 4), "visible": (n,), "speaking": (n,)}
+        for name, shape in shapes.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"GroundTruth.{name}: expected shape {shape}, got {np.shape(getattr(self, name))}")
+
+
+class AudioSource(ABC):
+    """Multichannel audio read lazily: float32 (channels, samples) in [-1, 1]."""
+
+    fs: int
+    num_channels: int
+    num_samples: int
+
+    @abstractmethod
+    def read(self, start: int, stop: int) -> np.ndarray:
+        """Samples [start, stop) of every channel, (channels, stop - start) float32; zeros outside the
+        recording (before 0 or after the end), so callers may ask for any window."""
+
+
+class Sequence(ABC):
+    """A recording: rig, per-camera video frames with timestamps, audio, and ground truth."""
+
+    name: str
+    rig: Rig
+    cameras: list[str]
+    audio: AudioSource
+
+    @abstractmethod
+    def frame_times(self, cam: str) -> np.ndarray:
+        """(F,) seconds on the audio clock of each video frame of `cam`."""
+
+    @abstractmethod
+    def frame(self, cam: str, index: int) -> np.ndarray:
+        """Video frame `index` of `cam`, (H, W, 3) uint8 RGB, read from disk on demand."""
+
+    @abstractmethod
+    def truth(self, cam: str) -> dict[str, GroundTruth]:
+        """Ground truth per person id for `cam` (empty when the sequence has none)."""
+
+    def num_frames(self, cam: str) -> int:
+        return len(self.frame_times(cam))
+
+    def frame_at(self, cam: str, t: float) -> tuple[int, np.ndarray]:
+        """The latest frame of `cam` at or before time `t` (seconds): (index, image)."""
+        times = self.frame_times(cam)
+        index = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+        if index < 0:
+            raise IndexError(f"{self.name} {cam}: no video frame at or before t = {t:.3f} s")
+        return index, self.frame(cam, index)
