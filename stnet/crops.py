@@ -1,0 +1,58 @@
+"""Search crops and templates cut from video frames, with the frame's mean colour outside the image.
+
+One integer origin per crop (reference bugs B11/B12 fixed): the crop of size S at centre c covers image
+pixels [o, o + S) with o = floor(c - S/2 + 0.5), and a position p in crop pixels is p + o in the image.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+SEARCH_SIZE = 120
+TEMPLATE_SIZE = 127
+
+
+def crop_origin(centre: tuple[float, float], size: int) -> tuple[int, int]:
+    """Integer top-left (x, y) of the `size` crop centred on `centre` (u, v) pixels."""
+    u, v = centre
+    if not (math.isfinite(u) and math.isfinite(v)):
+        raise ValueError(f"centre: expected finite pixel coordinates, got {centre}")
+    return math.floor(u - size / 2 + 0.5), math.floor(v - size / 2 + 0.5)
+
+
+def cut(image: np.ndarray, origin: tuple[int, int], size: int, fill: np.ndarray | None = None) -> np.ndarray:
+    """The (size, size, C) window of `image` (H, W, C) at integer `origin` (x, y); pixels outside the image
+    take `fill` (default: the frame's mean colour)."""
+    if image.ndim != 3:
+        raise ValueError(f"image: expected (H, W, C), got shape {image.shape}")
+    h, w = image.shape[:2]
+    x0, y0 = origin
+    fill = image.reshape(-1, image.shape[2]).mean(0) if fill is None else fill
+    out = np.empty((size, size, image.shape[2]), dtype=image.dtype)
+    out[:] = np.round(fill).astype(image.dtype) if np.issubdtype(image.dtype, np.integer) else fill
+    xs, ys = max(0, x0), max(0, y0)
+    xe, ye = min(w, x0 + size), min(h, y0 + size)
+    if xs < xe and ys < ye:
+        out[ys - y0:ye - y0, xs - x0:xe - x0] = image[ys:ye, xs:xe]
+    return out
+
+
+def search_crop(image: np.ndarray, centre: tuple[float, float], size: int = SEARCH_SIZE
+                ) -> tuple[np.ndarray, tuple[int, int]]:
+    """The search region around `centre`: (crop (size, size, 3), origin (x, y))."""
+    origin = crop_origin(centre, size)
+    return cut(image, origin, size), origin
+
+
+def template(image: np.ndarray, box: tuple[float, float, float, float], size: int = TEMPLATE_SIZE) -> np.ndarray:
+    """The target template: the square of side max(w, h) centred on `box` (x, y, w, h), mean-colour padded,
+    resized bilinearly to (size, size, 3). No context margin (as the reference)."""
+    x, y, w, h = box
+    if not (w > 0 and h > 0):
+        raise ValueError(f"box: expected width and height > 0, got {box}")
+    side = max(1, round(max(w, h)))
+    square = cut(image, crop_origin((x + w / 2, y + h / 2), side), side)
+    return cv2.resize(square, (size, size), interpolation=cv2.INTER_LINEAR)

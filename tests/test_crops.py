@@ -1,0 +1,50 @@
+"""Crops: one integer origin, exact back-mapping, mean-colour padding, templates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from stnet.crops import crop_origin, cut, search_crop, template
+
+
+def test_crop_maps_back_exactly():
+    img = np.arange(288 * 360 * 3, dtype=np.int64).reshape(288, 360, 3)
+    crop, (ox, oy) = search_crop(img, (100.4, 50.6))
+    assert crop.shape == (120, 120, 3)
+    assert (ox, oy) == (40, -9)
+    for cy, cx in [(20, 0), (119, 119), (60, 60)]:
+        assert np.array_equal(crop[cy, cx], img[cy + oy, cx + ox])
+
+
+@given(u=st.floats(-200, 560), v=st.floats(-200, 490))
+def test_padding_is_mean_colour_and_inside_is_image(u, v):
+    g = np.random.default_rng(0)
+    img = g.integers(0, 256, (288, 360, 3), dtype=np.uint8)
+    crop, (ox, oy) = search_crop(img, (u, v))
+    mean = np.round(img.reshape(-1, 3).mean(0)).astype(np.uint8)
+    ys, xs = np.mgrid[0:120, 0:120]
+    inside = (xs + ox >= 0) & (xs + ox < 360) & (ys + oy >= 0) & (ys + oy < 288)
+    assert (crop[~inside] == mean).all()
+    assert np.array_equal(crop[inside], img[(ys + oy)[inside], (xs + ox)[inside]])
+    assert abs(ox + 60 - u) <= 0.5 and abs(oy + 60 - v) <= 0.5
+
+
+def test_template_shape_and_content():
+    img = np.zeros((288, 360, 3), dtype=np.uint8)
+    img[100:140, 200:230] = 255  # a 30x40 white face
+    t = template(img, (200, 100, 30, 40))
+    assert t.shape == (127, 127, 3)
+    assert t[63, 63].tolist() == [255, 255, 255]
+    assert t[63, 2].max() < 255  # the square is 40 wide: the sides are background
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="centre"):
+        crop_origin((np.nan, 1.0), 120)
+    with pytest.raises(ValueError, match="box"):
+        template(np.zeros((10, 10, 3), np.uint8), (1, 1, 0, 5))
+    with pytest.raises(ValueError, match="image"):
+        cut(np.zeros((10, 10)), (0, 0), 4)
