@@ -1,0 +1,43 @@
+"""Baselines: CSRT follows a moving textured patch; boxes partly outside the image; bad boxes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stnet.baselines import track_csrt
+
+
+def moving_patch_video(n: int = 30, start=(60.0, 80.0), velocity=(3.0, 1.5)):
+    g = np.random.default_rng(0)
+    background = g.integers(60, 120, (288, 360, 3), dtype=np.uint8)
+    patch = g.integers(0, 256, (30, 24, 3), dtype=np.uint8)
+    frames, centres = [], []
+    for i in range(n):
+        img = background.copy()
+        x, y = int(start[0] + velocity[0] * i), int(start[1] + velocity[1] * i)
+        img[y:y + 30, x:x + 24] = patch
+        frames.append(img)
+        centres.append((x + 12, y + 15))
+    return frames, np.array(centres, dtype=float)
+
+
+def test_csrt_follows_patch():
+    frames, centres = moving_patch_video()
+    tr = track_csrt(frames, np.arange(len(frames)) * 0.04, (60, 80, 24, 30))
+    err = np.linalg.norm(tr.uv - centres, axis=1)
+    assert tr.state[0] == "init" and np.median(err) < 3.0
+
+
+def test_csrt_box_partly_outside_image():
+    frames, _ = moving_patch_video(5, start=(0.0, 10.0))
+    tr = track_csrt(frames, np.arange(5) * 0.04, (-10, 10, 34, 30))
+    assert len(tr.frames) == 5 and np.isfinite(tr.uv).all()
+
+
+def test_csrt_bad_boxes():
+    frames, _ = moving_patch_video(2)
+    with pytest.raises(ValueError, match="init_box"):
+        track_csrt(frames, np.zeros(2), (10, 10, 0, 5))
+    with pytest.raises(ValueError, match="inside the 360x288 image"):
+        track_csrt(frames, np.zeros(2), (-100, 10, 20, 20))
