@@ -222,12 +222,14 @@ def undistort_normalized(
 ) -> torch.Tensor:
     """Invert the Brown-Conrady distortion on normalised coordinates (..., 2) by Newton's method.
 
-    Starts from x = xd and solves distort(x) = xd with the analytic 2x2 Jacobian; differentiable
-    (autograd through the converged steps). `dist` = (k1, k2, p1, p2, k3).
+    Starts from x = xd / radial(xd) (one radial fixed-point step) and solves distort(x) = xd with the
+    analytic 2x2 Jacobian; differentiable (autograd through the converged steps). `dist` = (k1, k2, p1,
+    p2, k3). AV16.3's cameras converge to ≤ 1e-11 px in 4 steps.
     """
     k1, k2, p1, p2, k3 = dist.unbind()
     tol = 1e-14 if xd.dtype == torch.float64 else 1e-7
-    x = xd
+    r2d = xd.square().sum(-1, keepdim=True)
+    x = xd / (1 + r2d * (k1 + r2d * (k2 + r2d * k3))).clamp(min=0.5)
     for _ in range(max_steps):
         X, Y = x[..., 0], x[..., 1]
         r2 = X * X + Y * Y
