@@ -1,5 +1,18 @@
 """Sequences: real corpora (AV16.3, CAV3D layouts) and synthetic scenes behind one interface."""
 
-from .sequence import AudioSource, GroundTruth, Sequence
+from .av163 import read_av163_sequence, write_av163_sequence
+from .cav3d import read_cav3d_sequence
+from .files import DataFormatError, MissingFilesError
+from .sequence import AudioSource, GroundTruth, Sequence, StoredSequence
 
-__all__ = ["AudioSource", "GroundTruth", "Sequence"]
+__all__ = [
+    "AudioSource",
+    "DataFormatError",
+    "GroundTruth",
+    "MissingFilesError",
+    "Sequence",
+    "StoredSequence",
+    "read_av163_sequence",
+    "read_cav3d_sequence",
+    "write_av163_sequence",
+]

@@ -9,11 +9,16 @@ rig's, metres.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from avgeom import Rig
+
+if TYPE_CHECKING:
+    from .media import FrameSource
 
 
 @dataclass
@@ -77,3 +82,68 @@ class Sequence(ABC):
         if index < 0:
             raise IndexError(f"{self.name} {cam}: no video frame at or before t = {t:.3f} s")
         return index, self.frame(cam, index)
+
+    def offset(self, cam: str) -> float:
+        """Seconds on the audio clock of the first video frame of `cam` (the reference's audio lag)."""
+        return float(self.frame_times(cam)[0])
+
+    def close(self) -> None:  # noqa: B027 (optional hook: only sequences that hold files override it)
+        """Release open files (video decoders); the sequence stays usable and reopens them on demand."""
+
+    def __enter__(self) -> Sequence:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class StoredSequence(Sequence):
+    """A sequence on disk: audio, per-camera frame sources and times, and ground truth loaded on first use.
+
+    Readers build one; `truth_loader(cam)` parses that camera's ground truth files (called once per camera).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        rig: Rig,
+        audio: AudioSource,
+        times: Mapping[str, np.ndarray],
+        videos: Mapping[str, FrameSource],
+        truth_loader: Callable[[str], dict[str, GroundTruth]],
+        info: dict | None = None,
+    ) -> None:
+        if set(times) != set(videos):
+            raise ValueError(f"times, videos: expected the same cameras, got {sorted(times)} and {sorted(videos)}")
+        self.name, self.rig, self.audio = name, rig, audio
+        self.cameras = list(times)
+        self.info = dict(info or {})
+        self._times = {cam: np.asarray(t, dtype=np.float64) for cam, t in times.items()}
+        self._videos = dict(videos)
+        self._truth_loader = truth_loader
+        self._truth: dict[str, dict[str, GroundTruth]] = {}
+
+    def _camera(self, cam: str) -> str:
+        if cam not in self._times:
+            raise KeyError(f"{self.name}: no camera {cam!r}; cameras: {', '.join(self.cameras)}")
+        return cam
+
+    def frame_times(self, cam: str) -> np.ndarray:
+        return self._times[self._camera(cam)]
+
+    def frame(self, cam: str, index: int) -> np.ndarray:
+        return self._videos[self._camera(cam)][index]
+
+    def truth(self, cam: str) -> dict[str, GroundTruth]:
+        if self._camera(cam) not in self._truth:
+            self._truth[cam] = self._truth_loader(cam)
+        return self._truth[cam]
+
+    def close(self) -> None:
+        for video in self._videos.values():
+            video.close()
+
+    def __repr__(self) -> str:
+        frames = ", ".join(f"{cam}: {len(t)}" for cam, t in self._times.items())
+        return (f"{type(self).__name__}({self.name!r}, frames {{{frames}}}, audio {self.audio.num_channels} ch "
+                f"x {self.audio.num_samples} at {self.audio.fs} Hz)")
