@@ -47,12 +47,16 @@ def search_crop(image: np.ndarray, centre: tuple[float, float], size: int = SEAR
     return cut(image, origin, size), origin
 
 
-def template(image: np.ndarray, box: tuple[float, float, float, float], size: int = TEMPLATE_SIZE) -> np.ndarray:
-    """The target template: the square of side max(w, h) centred on `box` (x, y, w, h), mean-colour padded,
-    resized bilinearly to (size, size, 3). No context margin (as the reference)."""
+def template(image: np.ndarray, box: tuple[float, float, float, float], size: int = TEMPLATE_SIZE,
+             context: float = 1.0) -> np.ndarray:
+    """The target template: the square of side context x max(w, h) centred on `box` (x, y, w, h),
+    mean-colour padded, resized bilinearly to (size, size, 3). context = 1: no margin (the reference);
+    use the model configuration's `template_context`."""
     x, y, w, h = box
     if not (w > 0 and h > 0):
         raise ValueError(f"box: expected width and height > 0, got {box}")
-    side = max(1, round(max(w, h)))
+    if not context > 0:
+        raise ValueError(f"context: expected a factor > 0, got {context}")
+    side = max(1, round(context * max(w, h)))
     square = cut(image, crop_origin((x + w / 2, y + h / 2), side), side)
     return cv2.resize(square, (size, size), interpolation=cv2.INTER_LINEAR)

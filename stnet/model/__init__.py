@@ -1,0 +1,33 @@
+"""The STNet network (`STNet`), its presets, losses and checkpoints.
+
+See ``docs/model.md`` for the presets, every switch and the decision of the reference document each
+implements.
+"""
+
+from .audio import GCFNet
+from .checkpoint import CheckpointError, load_checkpoint, load_weights, read_checkpoint, save_checkpoint
+from .config import STNetConfig
+from .losses import STNetLoss, gcf_pseudo_label, qam_label, stnet_loss
+from .presets import PRESETS, get_preset
+from .stnet import Observation, STNet, STNetOutput, TemplateFeatures, VisualObservation
+
+__all__ = [
+    "PRESETS",
+    "CheckpointError",
+    "GCFNet",
+    "Observation",
+    "STNet",
+    "STNetConfig",
+    "STNetLoss",
+    "STNetOutput",
+    "TemplateFeatures",
+    "VisualObservation",
+    "gcf_pseudo_label",
+    "get_preset",
+    "load_checkpoint",
+    "load_weights",
+    "qam_label",
+    "read_checkpoint",
+    "save_checkpoint",
+    "stnet_loss",
+]

@@ -1,0 +1,159 @@
+"""Checkpoints: the weights as safetensors, the preset and configuration as JSON in the same file.
+
+One ``.safetensors`` file holds every tensor of the model's state dict (parameters and BatchNorm
+statistics) and, in its header metadata under the key ``"stnet"``, a JSON object::
+
+    {"format": "stnet-checkpoint", "version": 1, "model": "STNet" | "GCFNet", "preset": "lite",
+     "config": {... STNetConfig.to_dict() ...}, "sha256": "<digest of the tensors>", "metadata": {...}}
+
+Reading never unpickles anything. A file that is not a safetensors file, lacks the JSON, fails its
+checksum, or does not fit the model raises `CheckpointError` naming the file and the mismatch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+from torch import Tensor
+
+from .audio import GCFNet
+from .config import STNetConfig
+from .stnet import STNet
+
+FORMAT = "stnet-checkpoint"
+VERSION = 1
+_MODELS: dict[str, type[STNet] | type[GCFNet]] = {"STNet": STNet, "GCFNet": GCFNet}
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be read or does not fit the model; the message names the file."""
+
+
+def save_checkpoint(model: STNet | GCFNet, path: str | os.PathLike[str], *,
+                    metadata: Mapping[str, Any] | None = None) -> Path:
+    """Write ``model``'s weights, preset and configuration to ``path`` (atomically: a complete file or
+    none). ``metadata``: any JSON-serialisable facts to keep with them (epoch, command, validation
+    figures). Returns the path."""
+    path = Path(path)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model": type(model).__name__,
+        "preset": model.config.name,
+        "config": model.config.to_dict(),
+        "sha256": _digest(tensors),
+        "metadata": dict(metadata or {}),
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        save_file(tensors, tmp, metadata={"stnet": json.dumps(header)})
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Tensor]]:
+    """The JSON header and the tensors of a checkpoint, checked (format, version, checksum)."""
+    path = Path(path)
+    try:
+        with safe_open(path, framework="pt") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no iterator)
+    except SafetensorError as e:
+        raise CheckpointError(f"{path}: not a readable safetensors file ({e})") from None
+    try:
+        header = json.loads(meta["stnet"])
+    except (KeyError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path}: no valid 'stnet' JSON header in the metadata ({e!r})") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not an {FORMAT} file")
+    if header.get("version") != VERSION:
+        raise CheckpointError(f"{path}: checkpoint version {header.get('version')!r}, this code reads {VERSION}")
+    fields = {"model": str, "preset": str, "config": dict, "sha256": str, "metadata": dict}
+    bad = [k for k, kind in fields.items() if not isinstance(header.get(k), kind)]
+    if bad:
+        raise CheckpointError(f"{path}: header fields {bad} missing or of the wrong type")
+    if header.get("sha256") != _digest(tensors):
+        raise CheckpointError(f"{path}: the tensors do not match their checksum (the file is corrupted)")
+    return header, tensors
+
+
+def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
+                    overrides: Mapping[str, Any] | None = None) -> STNet | GCFNet:
+    """The model stored in ``path``, built from its own configuration, in eval mode, on the CPU.
+
+    preset: the preset the caller expects; a checkpoint of another preset raises `CheckpointError`.
+    overrides: configuration fields to change that keep the weights' shapes (for example
+    ``{"search_sizes": (300, 402, 550), "audio_size": 402}`` to track a ``reference`` model at the
+    authors' test sizes); a change that alters a shape raises `CheckpointError` naming the tensors.
+    """
+    header, tensors = read_checkpoint(path)
+    if preset is not None and header["preset"] != preset:
+        raise CheckpointError(f"{path}: holds preset {header['preset']!r}, expected {preset!r}")
+    model_type = _MODELS.get(header["model"])
+    if model_type is None:
+        raise CheckpointError(f"{path}: unknown model type {header['model']!r}, expected one of {list(_MODELS)}")
+    try:
+        config = STNetConfig.from_dict(header["config"]).replace(**dict(overrides or {}))
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: bad configuration ({e})") from None
+    model = model_type(config)
+    _load_state(model, tensors, path)
+    return model.eval()
+
+
+def load_weights(model: STNet | GCFNet, path: str | os.PathLike[str]) -> None:
+    """Load ``path`` into an existing model of the same type and configuration (to resume training)."""
+    header, tensors = read_checkpoint(path)
+    if header["model"] != type(model).__name__:
+        raise CheckpointError(f"{path}: holds a {header['model']}, the model is a {type(model).__name__}")
+    mine = model.config.to_dict()
+    theirs = header["config"]
+    if header["preset"] != model.config.name or theirs != mine:
+        fields = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+        diff = "; ".join(f"{k}: {theirs.get(k)!r} in the file, {mine.get(k)!r} in the model" for k in fields)
+        raise CheckpointError(
+            f"{path}: holds preset {header['preset']!r}, the model is preset {model.config.name!r}"
+            + (f"; configurations differ in {diff}" if diff else "")
+        )
+    _load_state(model, tensors, path)
+
+
+def _load_state(model: torch.nn.Module, tensors: dict[str, Tensor], path: Path | str | os.PathLike[str]) -> None:
+    expected = model.state_dict()
+    missing = sorted(expected.keys() - tensors.keys())
+    unexpected = sorted(tensors.keys() - expected.keys())
+    shapes = sorted(
+        f"{k} {tuple(tensors[k].shape)} in the file, {tuple(v.shape)} in the model"
+        for k, v in expected.items()
+        if k in tensors and tensors[k].shape != v.shape
+    )
+    if missing or unexpected or shapes:
+        parts = [f"{label}: {', '.join(items[:5])}{' ...' if len(items) > 5 else ''}"
+                 for label, items in (("missing", missing), ("unexpected", unexpected), ("shapes differ", shapes))
+                 if items]
+        raise CheckpointError(f"{path}: does not fit the model ({'; '.join(parts)})")
+    model.load_state_dict(tensors)
+
+
+def _digest(tensors: Mapping[str, Tensor]) -> str:
+    """SHA-256 over the names, dtypes, shapes and bytes of the tensors, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        t = tensors[name]
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
