@@ -1,0 +1,396 @@
+"""The STNet tracker (paper Algorithm 2): one tracker per speaker on one camera, streaming or over a sequence.
+
+Per video frame at time t (seconds, audio clock) and per speaker:
+
+1. cut the search crop (crop_size px, mean-colour padding) centred on the last position;
+2. run the visual branch: the observation O_t = (o_t, b_lmax), or None when max F^v < theta_v;
+3. vgGCF of the m1 audio frames ending at or before t, guided by the face box (o_t, b_lmax x b_lmax), or
+   by the search box itself without a face (the paper's stGCF fallback);
+4. fuse: position (crop px; image position = crop origin + position) and quality q; the 3D position is
+   the image position back-projected at D_kmax (the depth of the vgGCF peak) plus ``z_offset_m``;
+5. template update (q >= theta1: a new template at the estimate, of side b_lmax, or the initial scale
+   without a face) or reset (q <= theta2: the initial template; the next crop is centred on o_t).
+
+The GCC-PHAT of each audio frame is computed once (`GCCStream`) and shared by all speakers; the visual
+branch and the fusion run once per frame for all speakers (one batch). See ``docs/tracker.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+from torch import Tensor
+from tqdm import tqdm
+
+from avgeom import Rig
+from avgeom.framing import Framing
+from avgeom.maps import VGGCF, AcousticSetup, GCCStream, Selection, av163_depths, vggcf
+
+from .crops import search_crop, template
+from .data.sequence import AudioSource, Sequence
+from .model import STNet
+from .model.visual import VisualFeatures
+from .tracks import Track
+
+GRID_STEP = 3.0
+"""Spacing of the vgGCF grids, pixels (the paper's 3 px: a 120 px crop gives 40 x 40 maps)."""
+
+Box = tuple[float, float, float, float]
+"""(x, y, w, h) pixels: top-left corner, width, height."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Switches of the tracker (the model's own, such as theta_v, stay in its `STNetConfig`).
+
+    theta1, theta2: update the template when q >= theta1, reset it when q <= theta2 (paper AV16.3: 0.98,
+    0.94; CAV3D 0.985, 0.945; reference code 0.985, 0.94). update_reset: "auto" applies them when more
+    than one speaker is tracked (MOT) and not for a single one (SOT), as the paper; "on", "off" force it.
+    reset_moves_output: a reset also reports o_t as the current position (the reference code, D14).
+    m1: audio frames of history; rule, penalty, depth_rule: the vgGCF selection (`avgeom.maps.Selection`;
+    m2 is the model's gcf_maps). z_offset_m: added to the world z of every 3D estimate (D13: -0.1 for
+    AV16.3's mouth ground truth). margin_px: positions are clamped to the image enlarged by this margin.
+    audio_lead_s: how far audio may be pushed ahead of the video before its oldest frames are dropped.
+    """
+
+    theta1: float = 0.98
+    theta2: float = 0.94
+    update_reset: Literal["auto", "on", "off"] = "auto"
+    reset_moves_output: bool = False
+    m1: int = 15
+    rule: str = VGGCF.rule
+    penalty: float = VGGCF.penalty
+    depth_rule: str = "peak"
+    z_offset_m: float = 0.0
+    margin_px: float = 0.0
+    audio_lead_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.theta2 < self.theta1:
+            raise ValueError(f"theta1, theta2: expected 0 < theta2 < theta1, got {self.theta1}, {self.theta2}")
+        if self.update_reset not in ("auto", "on", "off"):
+            raise ValueError(f"update_reset: expected 'auto', 'on' or 'off', got {self.update_reset!r}")
+        if not (isinstance(self.m1, int) and self.m1 >= 1):
+            raise ValueError(f"m1: expected an integer >= 1 audio frames, got {self.m1!r}")
+        if not (self.margin_px >= 0 and self.audio_lead_s >= 0):
+            raise ValueError(f"margin_px, audio_lead_s: expected >= 0, got {self.margin_px}, {self.audio_lead_s}")
+
+
+class Estimate(NamedTuple):
+    """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
+    tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped" first, then the action
+    "update" or "reset"; "track" when there is nothing to report."""
+
+    speaker: str
+    u: float
+    v: float
+    x: float
+    y: float
+    z: float
+    quality: float
+    state: str
+
+
+def decide(quality: float, config: TrackerConfig) -> Literal["track", "update", "reset"]:
+    """The template action for quality q: "update" if q >= theta1, "reset" if q <= theta2, else "track"."""
+    if quality >= config.theta1:
+        return "update"
+    return "reset" if quality <= config.theta2 else "track"
+
+
+@dataclass
+class _Speaker:
+    """Per-speaker state: initial and current template features (1, C, k, k), the initial target scale
+    max(w, h) px and the next crop centre (u, v) px."""
+
+    initial: Tensor
+    template: Tensor
+    scale: float
+    centre: tuple[float, float]
+
+
+class StreamingTracker:
+    """STNet trackers for the speakers of one camera, fed with audio and video as they arrive.
+
+    Push audio with `push_audio` (any block sizes, samples on the rig's audio clock from t = 0), then each
+    video frame with `push_frame(image, t)`: its estimates use the audio frames that end at or before t.
+    `depths` (D,) metres: camera-frame depth planes of the acoustic maps. The model is put in eval mode
+    (BatchNorm running statistics, no dropout) and run under ``torch.inference_mode``.
+    """
+
+    def __init__(self, model: STNet, rig: Rig, camera_name: str, depths: Any,
+                 config: TrackerConfig | None = None) -> None:
+        if camera_name not in rig.cameras:
+            raise KeyError(f"camera_name: no camera {camera_name!r} in the rig; cameras: {', '.join(rig.cameras)}")
+        self.model, self.config = model.eval(), config or TrackerConfig()
+        self.camera = rig.cameras[camera_name]
+        self._map_camera = _MapCamera(self.camera, rig.room)
+        self.depths = torch.as_tensor(np.asarray(depths, dtype=np.float64))
+        setup = AcousticSetup.from_rig(rig)
+        framing = Framing.from_seconds(setup.fs)
+        lead = math.ceil(self.config.audio_lead_s * setup.fs / framing.hop)
+        self.audio = GCCStream(setup, framing, history=self.config.m1 + lead)
+        c = model.config
+        self.selection = Selection(c.gcf_maps, self.config.rule, self.config.penalty, self.config.depth_rule)
+        if math.floor(c.crop_size / GRID_STEP) != c.gcf_size:
+            raise ValueError(f"model: a {c.crop_size} px crop gives {math.floor(c.crop_size / GRID_STEP)} grid points "
+                             f"per axis at {GRID_STEP} px, the model expects gcf_size = {c.gcf_size}")
+        self.speakers: dict[str, _Speaker] = {}
+        self.last_image: np.ndarray | None = None
+
+    # --- input -------------------------------------------------------------------------------------------
+    def add_speaker(self, speaker: str, image: np.ndarray, box: Box) -> None:
+        """Start tracking `speaker` from the face `box` (x, y, w, h) px in `image` (H, W, 3) RGB; the box may
+        lie partly outside the image. The first estimate comes with the next `push_frame`."""
+        if speaker in self.speakers:
+            raise ValueError(f"speaker: {speaker!r} is already tracked")
+        _check_image(image, self.image_shape)
+        x, y, w, h = (float(b) for b in box)
+        if not (w > 0 and h > 0 and x < self.camera.width and y < self.camera.height and x + w > 0 and y + h > 0):
+            raise ValueError(f"box: expected (x, y, w, h) with w, h > 0 overlapping the "
+                             f"{self.camera.width}x{self.camera.height} image, got {box}")
+        centre = (x + w / 2, y + h / 2)
+        with _inference(self.model):
+            features = self._embed([self._template_image(image, centre, max(w, h))])
+        self.speakers[speaker] = _Speaker(features, features, max(w, h), centre)
+        self.last_image = image
+
+    def push_audio(self, samples: Any) -> int:
+        """Append audio samples (M, S) float; returns the number of audio frames they completed."""
+        return self.audio.push(samples)
+
+    def push_frame(self, image: np.ndarray | None, t: float) -> list[Estimate]:
+        """Track every speaker in the video frame `image` (H, W, 3) RGB taken at `t` seconds (audio clock).
+        A missing frame (None) reuses the previous image and reports "bad-frame"."""
+        if not self.speakers:
+            raise RuntimeError("push_frame: no speaker to track; call add_speaker first")
+        tags = []
+        if image is None:
+            image, tags = self.last_image, ["bad-frame"]
+        else:
+            _check_image(image, self.image_shape)
+            self.last_image = image
+        gcc, complete = self._gcc_window(t)
+        if not complete:
+            tags.append("no-audio")
+        ids = list(self.speakers)
+        cuts = [search_crop(image, self.speakers[s].centre, self.model.config.crop_size) for s in ids]
+        with _inference(self.model):
+            crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
+            visual, observation = _observe(self.model, torch.cat([self.speakers[s].template for s in ids]), crops)
+            origins = torch.tensor([o for _, o in cuts], dtype=torch.float64)
+            faces = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
+            maps = [self._vggcf(gcc, face, origin) for face, origin in zip(faces, origins)]
+            position, quality = _fuse(self.model, visual, torch.stack([m.maps for m in maps]))
+            uv = origins + position.double()
+            return [self._finish(s, image, uv[i], faces[i], maps[i].depth, float(quality[i]), list(tags))
+                    for i, s in enumerate(ids)]
+
+    # --- one speaker's result ----------------------------------------------------------------------------
+    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: Box | None, depth: float,
+                quality: float, tags: list[str]) -> Estimate:
+        """Clamp, apply the template rule, back-project: the speaker's `Estimate` for this frame."""
+        state = self.speakers[speaker]
+        if face is None:
+            tags.append("no-face")
+        clamped = self._clamp(uv)
+        if not torch.equal(clamped, uv):
+            tags.append("clamped")
+        uv = clamped
+        action = decide(quality, self.config) if self._update_reset() else "track"
+        state.centre = (float(uv[0]), float(uv[1]))
+        if action == "update":
+            side = state.scale if face is None else face[2]
+            state.template = self._embed([self._template_image(image, state.centre, side)])
+        elif action == "reset":
+            state.template = state.initial
+            if face is not None:
+                state.centre = (face[0] + face[2] / 2, face[1] + face[3] / 2)
+                if self.config.reset_moves_output:
+                    uv = torch.tensor(state.centre, dtype=torch.float64)
+        if action != "track":
+            tags.append(action)
+        xyz = self.camera.backproject(uv, torch.tensor(depth, dtype=torch.float64))
+        x, y, z = xyz.tolist()
+        return Estimate(speaker, float(uv[0]), float(uv[1]), x, y, z + self.config.z_offset_m, quality,
+                        "+".join(tags) or "track")
+
+    # --- helpers ------------------------------------------------------------------------------------------
+    def _update_reset(self) -> bool:
+        mode = self.config.update_reset
+        return mode == "on" or (mode == "auto" and len(self.speakers) > 1)
+
+    def _clamp(self, uv: Tensor) -> Tensor:
+        m = self.config.margin_px
+        hi = torch.tensor([self.camera.width - 1 + m, self.camera.height - 1 + m], dtype=uv.dtype)
+        return torch.minimum(torch.maximum(uv, torch.full_like(uv, -m)), hi)
+
+    def _gcc_window(self, t: float) -> tuple[Tensor, bool]:
+        """GCC (m1, P, width) float64 of the m1 audio frames ending at or before t, oldest first, and whether
+        all were there; missing ones (before the recording, or not pushed yet) are zero."""
+        s = self.audio
+        newest = s.framing.audio_frame(t, 1.0)  # t seconds = frame t at 1 frame/s
+        wanted = torch.arange(newest - self.config.m1 + 1, newest + 1)
+        have = (wanted >= 0) & (wanted < s.count)
+        if bool((wanted[have] < s.count - s.history).any()):
+            raise ValueError(f"push_audio: audio was pushed more than audio_lead_s = {self.config.audio_lead_s} s "
+                             f"ahead of the video frame at t = {t:.3f} s; its audio frames are gone")
+        gcc = torch.zeros(self.config.m1, s.setup.pairs.shape[0], s.setup.width, dtype=torch.float64)
+        if bool(have.any()):
+            gcc[have] = s.frames(wanted[have]).double()
+        return gcc, bool(have.all())
+
+    def _vggcf(self, gcc: Tensor, face: Box | None, origin: Tensor) -> Any:
+        size = self.model.config.crop_size
+        search = (float(origin[0]), float(origin[1]), float(size), float(size))
+        return vggcf(gcc, self._map_camera, self.audio.setup, self.depths, face, search, self.selection, GRID_STEP)
+
+    def _template_image(self, image: np.ndarray, centre: tuple[float, float], side: float) -> np.ndarray:
+        """The template (T, T, 3) of a target of side `side` px at `centre`, with the model's context."""
+        c = self.model.config
+        s = side * c.template_context
+        return template(image, (centre[0] - s / 2, centre[1] - s / 2, s, s), c.template_size)
+
+    def _embed(self, images: list[np.ndarray]) -> Tensor:
+        batch = torch.from_numpy(np.stack(images)).permute(0, 3, 1, 2).float()
+        return self.model.embed_template(batch).features
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        """(H, W, 3) of the camera's frames."""
+        return self.camera.height, self.camera.width, 3
+
+
+def _check_image(image: Any, shape: tuple[int, int, int]) -> None:
+    if not isinstance(image, np.ndarray) or image.shape != shape:
+        raise ValueError(f"image: expected an RGB frame of shape {shape}, got {getattr(image, 'shape', type(image))}")
+
+
+class _MapCamera:
+    """The camera as vgGCF sees it: pixels the lens cannot image (the off-image corners of a search crop at
+    the image's edge) go to a point outside the room box, so the room mask sets their maps to 0."""
+
+    def __init__(self, camera: Any, room: tuple[Tensor, Tensor]) -> None:
+        self.camera, self.outside = camera, room[1].to(torch.float64) + 1.0
+
+    def depth_planes(self, uv: Tensor, depths: Tensor) -> Tensor:
+        """`Camera.depth_planes` (D, ..., 3) world metres, non-finite points replaced."""
+        points = self.camera.depth_planes(uv, depths)
+        finite = torch.isfinite(points).all(-1, keepdim=True)
+        return points if bool(finite.all()) else torch.where(finite, points, self.outside.to(points.dtype))
+
+
+# --- the model in two stages ---------------------------------------------------------------------------
+
+
+def _inference(model: STNet) -> Any:
+    """`STNet.inference` if the model was switched back to training mode, else only ``torch.inference_mode``
+    (switching modes walks every submodule: about 1 ms a frame)."""
+    return model.inference() if model.training else torch.inference_mode()
+
+
+
+def _observe(model: STNet, template: Tensor, crops: Tensor) -> tuple[VisualFeatures, Any]:
+    """Visual branch only: f^v and the observation O_t, before the audio maps (which O_t guides) exist."""
+    visual = model.visual(template, crops)
+    return visual, model._observe(visual)
+
+
+def _fuse(model: STNet, visual: VisualFeatures, gcf: Tensor) -> tuple[Tensor, Tensor]:
+    """The rest of `STNet.forward` on the visual features: position (B, 2) crop px and quality (B,)."""
+    tokens = model.fusion(visual.fused, model.audio(gcf))
+    return model.position_head(tokens.fused), model.quality(tokens.visual, tokens.audio, tokens.fused)
+
+
+def _face(observation: Any, origin: Tensor) -> Box | None:
+    """O_t as an image box (x, y, b, b) px centred on o_t, or None."""
+    if observation is None:
+        return None
+    u, v = observation.center
+    b = observation.size
+    return (float(origin[0]) + u - b / 2, float(origin[1]) + v - b / 2, b, b)
+
+
+# --- whole sequences -----------------------------------------------------------------------------------
+
+
+def default_depths(sequence: Sequence, cam: str) -> Tensor:
+    """The reference's depth list for an AV16.3 sequence; other AV16.3-rig sequences (e.g. simulated) get
+    seq24's (B17). Other rigs: raise, asking for `depths`."""
+    for name in (sequence.name, "seq24"):
+        try:
+            return av163_depths(name, cam)
+        except ValueError:
+            if not sequence.rig.name.lower().startswith("av16.3"):
+                break
+    raise ValueError(f"depths: no default depth list for {sequence.name!r} {cam!r} on rig {sequence.rig.name!r}; "
+                     "pass depths (metres, camera frame)")
+
+
+def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, Box]]:
+    """Each person's first ground-truth face box on `cam`: {person: (frame index, (x, y, w, h))}."""
+    boxes = {}
+    for person, truth in sequence.truth(cam).items():
+        valid = np.isfinite(truth.face_box).all(1) & (truth.face_box[:, 2] > 0) & (truth.face_box[:, 3] > 0)
+        if valid.any():
+            i = int(np.argmax(valid))
+            boxes[person] = (i, tuple(float(b) for b in truth.face_box[i]))
+    if not boxes:
+        raise ValueError(f"init_boxes: {sequence.name} {cam} has no ground-truth face box; pass init_boxes")
+    return boxes
+
+
+def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mapping[str, Box] | None = None,
+                   depths: Any = None, config: TrackerConfig | None = None, progress: bool = True) -> list[Track]:
+    """Track the speakers of `sequence` on camera `cam`: one `Track` per speaker, from its first frame on.
+
+    init_boxes: {speaker: (x, y, w, h)} on frame 0, or None for each person's first ground-truth face box.
+    depths: (D,) metres, default `default_depths`. A frame that cannot be read reuses the previous one.
+    """
+    starts = initial_boxes(sequence, cam) if init_boxes is None else {s: (0, b) for s, b in init_boxes.items()}
+    tracker = StreamingTracker(model, sequence.rig, cam, default_depths(sequence, cam) if depths is None else depths,
+                               config)
+    times = sequence.frame_times(cam)
+    rows: dict[str, list[tuple[int, float, Estimate]]] = {s: [] for s in starts}
+    fed = 0
+    for i, t in enumerate(tqdm(times, desc=f"{sequence.name} {cam}", unit="frame", disable=not progress)):
+        end = min(sequence.audio.num_samples, math.floor(t * tracker.audio.setup.fs + 1e-6))
+        fed = _feed_audio(tracker, sequence.audio, fed, end)
+        image = _read_frame(sequence, cam, i, tracker.image_shape)
+        shown = image if image is not None else tracker.last_image
+        for s, (first, box) in starts.items():
+            if s not in tracker.speakers and first <= i and shown is not None:
+                tracker.add_speaker(s, shown, box)
+        if tracker.speakers:
+            for e in tracker.push_frame(image, float(t)):
+                rows[e.speaker].append((i, float(t), e))
+    return [_track(s, r) for s, r in rows.items() if r]
+
+
+def _feed_audio(tracker: StreamingTracker, audio: AudioSource, start: int, stop: int, block: int = 16000) -> int:
+    """Push samples [start, stop) in blocks; returns the new start."""
+    for a in range(start, stop, block):
+        tracker.push_audio(audio.read(a, min(stop, a + block)))
+    return max(start, stop)
+
+
+def _read_frame(sequence: Sequence, cam: str, index: int, shape: tuple[int, int, int]) -> np.ndarray | None:
+    """Frame `index`, or None if it cannot be read or has the wrong shape (a missing or corrupt frame)."""
+    try:
+        image = sequence.frame(cam, index)
+        _check_image(image, shape)
+    except Exception:  # any decoder or file error: the tracker reuses the previous frame and says so
+        return None
+    return image
+
+
+def _track(speaker: str, rows: list[tuple[int, float, Estimate]]) -> Track:
+    es = [e for _, _, e in rows]
+    return Track(speaker, np.array([i for i, _, _ in rows]), np.array([t for _, t, _ in rows]),
+                 np.array([(e.u, e.v) for e in es]), np.array([(e.x, e.y, e.z) for e in es]),
+                 np.array([e.quality for e in es]), [e.state for e in es])

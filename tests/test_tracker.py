@@ -1,0 +1,288 @@
+"""The STNet tracker on a tiny synthetic sequence: coloured blobs moving over a textured background, heard
+by the AV16.3 arrays as white noise from the first blob's position (exact delays), with a randomly
+initialised `lite` model."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from _signals import delayed_noise
+from torch import nn
+
+import avgeom
+from avgeom.maps import av163_depths
+from stnet.data.sequence import AudioSource, GroundTruth, Sequence
+from stnet.model import STNet
+from stnet.tracker import (
+    Estimate,
+    StreamingTracker,
+    TrackerConfig,
+    _fuse,
+    _observe,
+    decide,
+    default_depths,
+    initial_boxes,
+    track_sequence,
+)
+
+FPS, FS, CAM = 25.0, 16000, "cam1"
+RADIUS = 14
+DEPTHS = av163_depths("seq08", CAM)
+
+
+class ArrayAudio(AudioSource):
+    """In-memory audio (channels, samples); zeros outside."""
+
+    def __init__(self, x: np.ndarray, fs: int) -> None:
+        self.x, self.fs = x.astype(np.float32), fs
+        self.num_channels, self.num_samples = x.shape
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
+        lo, hi = max(start, 0), min(stop, self.num_samples)
+        if lo < hi:
+            out[:, lo - start: hi - start] = self.x[:, lo:hi]
+        return out
+
+
+class BlobSequence(Sequence):
+    """Blobs (one per person) moving by `velocity` px/frame from `starts`; frames at offset + k / FPS s.
+    `bad` frames raise on reading; the audio lasts `audio_s` seconds."""
+
+    def __init__(self, rig: avgeom.Rig, frames: int = 6, starts: tuple = ((150.0, 120.0), (240.0, 150.0)),
+                 velocity: tuple = (2.0, 1.0), offset: float = 0.4, audio_s: float | None = None,
+                 bad: tuple[int, ...] = ()) -> None:
+        self.name, self.rig, self.cameras = "blobs", rig, [CAM]
+        cam = rig.cameras[CAM]
+        self.size = (cam.height, cam.width)
+        self.times = offset + np.arange(frames) / FPS
+        k = np.arange(frames)[:, None, None]
+        self.centres = np.asarray(starts)[None] + k * np.asarray(velocity)  # (F, persons, 2)
+        self.bad = set(bad)
+        source = cam.backproject(torch.tensor(starts[0], dtype=torch.float64), torch.tensor(2.5, dtype=torch.float64))
+        delays = np.linalg.norm(rig.mics.positions.numpy() - source.numpy(), axis=1) / 340.0 * FS
+        n = int(FS * (self.times[-1] + 0.1) if audio_s is None else FS * audio_s)
+        self.audio = ArrayAudio(0.1 * delayed_noise(delays - delays.min(), max(n, 1), seed=1), FS)
+
+    def frame_times(self, cam: str) -> np.ndarray:
+        return self.times
+
+    def frame(self, cam: str, index: int) -> np.ndarray:
+        if index in self.bad:
+            raise OSError(f"frame {index}: corrupt")
+        h, w = self.size
+        v, u = np.mgrid[0:h, 0:w]
+        image = np.stack([u * 200 // w, v * 200 // h, (u + v) % 32 * 4], -1).astype(np.uint8)
+        colours = ((230, 40, 40), (40, 220, 60))
+        for (cu, cv), colour in zip(self.centres[index], colours):
+            image[(u - cu) ** 2 + (v - cv) ** 2 <= RADIUS**2] = colour
+        return image
+
+    def truth(self, cam: str) -> dict[str, GroundTruth]:
+        n = len(self.times)
+        out = {}
+        for p in range(self.centres.shape[1]):
+            c = self.centres[:, p]
+            box = np.concatenate([c - RADIUS, np.full((n, 2), 2.0 * RADIUS)], 1)
+            out[f"person{p + 1}"] = GroundTruth(np.full((n, 3), np.nan), c, box, np.ones(n, bool), np.ones(n))
+        return out
+
+
+class ConstantQuality(nn.Module):
+    """Stands in for the QAM: quality q for every sample."""
+
+    def __init__(self, q: float) -> None:
+        super().__init__()
+        self.q = q
+
+    def forward(self, visual: torch.Tensor, audio: torch.Tensor, fused: torch.Tensor) -> torch.Tensor:
+        return torch.full((visual.shape[0],), self.q)
+
+
+@pytest.fixture(scope="module")
+def model() -> STNet:
+    torch.manual_seed(0)
+    return STNet("lite")
+
+
+@pytest.fixture(scope="module")
+def seq(rig) -> BlobSequence:
+    return BlobSequence(rig)
+
+
+@pytest.fixture(scope="module")
+def tracks(model, seq):
+    return track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)
+
+
+def _tags(state: str) -> set[str]:
+    return set(state.split("+"))
+
+
+def test_tracks_fields_and_shapes(tracks, seq):
+    assert [t.speaker for t in tracks] == ["person1", "person2"]
+    for t in tracks:
+        n = len(seq.times)
+        assert t.frames.tolist() == list(range(n)) and np.allclose(t.times, seq.times)
+        assert t.uv.shape == (n, 2) and t.xyz.shape == (n, 3) and t.quality.shape == (n,)
+        assert np.isfinite(t.uv).all() and np.isfinite(t.xyz).all()
+        assert ((t.quality > 0) & (t.quality < 1)).all()
+        assert len(t.state) == n and all(isinstance(s, str) and s for s in t.state)
+
+
+def test_deterministic(model, seq, tracks):
+    again = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)
+    for a, b in zip(tracks, again):
+        assert np.array_equal(a.uv, b.uv) and np.array_equal(a.xyz, b.xyz) and a.state == b.state
+        assert np.array_equal(a.quality, b.quality)
+
+
+def test_streaming_matches_whole_sequence(model, seq, rig, tracks):
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS)
+    boxes = initial_boxes(seq, CAM)
+    for s, (_, box) in boxes.items():
+        tracker.add_speaker(s, seq.frame(CAM, 0), box)
+    fed, out = 0, []
+    for i, t in enumerate(seq.times):
+        stop = int(np.floor(t * FS + 1e-6))
+        for a in range(fed, stop, 777):  # odd block sizes: the GCC must not depend on them
+            tracker.push_audio(seq.audio.read(a, min(stop, a + 777)))
+        fed = stop
+        out.append(tracker.push_frame(seq.frame(CAM, i), float(t)))
+    assert all(isinstance(e, Estimate) for row in out for e in row)
+    for j, track in enumerate(tracks):
+        uv = np.array([(row[j].u, row[j].v) for row in out])
+        np.testing.assert_allclose(uv, track.uv, rtol=0, atol=1e-6)
+        assert [row[j].state for row in out] == track.state
+
+
+def test_3d_is_the_backprojection_at_an_acoustic_depth(model, seq, rig, tracks):
+    cam = rig.cameras[CAM]
+    for t in tracks:
+        depth = cam.depth(torch.from_numpy(t.xyz))
+        assert torch.isclose(depth[:, None], DEPTHS[None]).any(1).all()  # one of the depth planes
+        torch.testing.assert_close(cam.backproject(torch.from_numpy(t.uv), depth), torch.from_numpy(t.xyz))
+    shifted = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(z_offset_m=-0.1), progress=False)
+    np.testing.assert_allclose(shifted[0].xyz[:, 2], tracks[0].xyz[:, 2] - 0.1, atol=1e-12)
+    np.testing.assert_array_equal(shifted[0].uv, tracks[0].uv)
+
+
+def test_two_stages_equal_the_model_forward(model, seq):
+    crop = torch.from_numpy(seq.frame(CAM, 0)[100:220, 100:220]).permute(2, 0, 1)[None].float().repeat(2, 1, 1, 1)
+    gcf = torch.rand(2, 3, 40, 40, generator=torch.Generator().manual_seed(0)) * 0.3
+    with model.inference():
+        z = model.embed_template(torch.rand(2, 3, 103, 103, generator=torch.Generator().manual_seed(1)) * 255)
+        full = model(z, crop, gcf)
+        visual, observation = _observe(model, z.features, crop)
+        position, quality = _fuse(model, visual, gcf)
+    torch.testing.assert_close(position, full.position, rtol=0, atol=0)
+    torch.testing.assert_close(quality, full.quality, rtol=0, atol=0)
+    torch.testing.assert_close(observation.center, full.observation.center, rtol=0, atol=0)
+
+
+def test_first_frames_without_audio_history(model, rig):
+    seq = BlobSequence(rig, frames=4, offset=0.0)
+    states = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)[0].state
+    assert all("no-audio" in _tags(s) for s in states)  # 15 frames of history need 0.32 s of audio
+
+
+def test_audio_shorter_than_video(model, rig):
+    seq = BlobSequence(rig, frames=8, audio_s=0.5)
+    t = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)[0]
+    late = seq.times > 0.5
+    assert all("no-audio" in _tags(s) for s in np.array(t.state)[late])
+    assert not any("no-audio" in _tags(s) for s in np.array(t.state)[~late])
+    assert np.isfinite(t.uv).all() and np.isfinite(t.xyz).all()
+
+
+def test_bad_frames_reuse_the_previous_one(model, rig):
+    seq = BlobSequence(rig, frames=5, bad=(0, 2))
+    t = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)[0]
+    assert t.frames.tolist() == [1, 2, 3, 4]  # frame 0 unreadable: the tracker starts on frame 1
+    assert "bad-frame" in _tags(t.state[1]) and not any("bad-frame" in _tags(s) for s in t.state[::2])
+
+
+def test_speaker_leaving_the_view_and_box_partly_outside(model, rig):
+    seq = BlobSequence(rig, frames=6, starts=((352.0, 20.0),), velocity=(20.0, -10.0))
+    t = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)[0]
+    assert seq.truth(CAM)["person1"].face_box[0, 0] + 2 * RADIUS > 360  # the initial box crosses the edge
+    assert np.isfinite(t.uv).all() and np.isfinite(t.xyz).all()
+    assert ((t.uv >= 0) & (t.uv <= [359, 287])).all()
+    assert any("clamped" in _tags(s) for s in t.state)  # the blob leaves at ~20 px/frame: the tracker says so
+    margin = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(margin_px=30), progress=False)[0]
+    assert ((margin.uv >= -30) & (margin.uv <= [389, 317])).all()
+
+
+def test_box_outside_the_image_is_refused(model, rig, seq):
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS)
+    with pytest.raises(ValueError, match="box"):
+        tracker.add_speaker("p", seq.frame(CAM, 0), (400, 10, 20, 20))
+    with pytest.raises(ValueError, match="image"):
+        tracker.add_speaker("p", np.zeros((10, 10, 3), np.uint8), (0, 0, 5, 5))
+    with pytest.raises(RuntimeError, match="add_speaker"):
+        tracker.push_frame(seq.frame(CAM, 0), 0.4)
+
+
+def test_decide():
+    c = TrackerConfig()
+    assert [decide(q, c) for q in (0.99, 0.98, 0.97, 0.94, 0.5)] == ["update", "update", "track", "reset", "reset"]
+    with pytest.raises(ValueError, match="theta"):
+        TrackerConfig(theta1=0.9, theta2=0.95)
+
+
+def _stubbed(model: STNet, q: float) -> STNet:
+    stub = STNet(model.config)
+    stub.load_state_dict(model.state_dict())
+    stub.quality = ConstantQuality(q)
+    return stub
+
+
+@pytest.mark.parametrize(("q", "action"), [(0.99, "update"), (0.5, "reset"), (0.96, None)])
+def test_update_and_reset_for_mot(model, seq, rig, q, action):
+    tracker = StreamingTracker(_stubbed(model, q), rig, CAM, DEPTHS)
+    for s, (_, box) in initial_boxes(seq, CAM).items():
+        tracker.add_speaker(s, seq.frame(CAM, 0), box)
+    tracker.push_audio(seq.audio.read(0, int(seq.times[1] * FS)))
+    estimates = tracker.push_frame(seq.frame(CAM, 1), float(seq.times[1]))
+    for e in estimates:
+        state = tracker.speakers[e.speaker]
+        assert (action in _tags(e.state)) if action else e.state in ("track", "no-face")
+        changed = not torch.equal(state.template, state.initial)
+        assert changed == (action == "update")
+        if action != "reset" or "no-face" in _tags(e.state):
+            assert state.centre == (e.u, e.v)
+
+
+def test_reset_moves_the_next_crop_to_the_observation(model, seq, rig):
+    stub = _stubbed(model, 0.5)
+    stub.config = dataclasses.replace(stub.config, theta_v=None)  # O_t always present
+    for moves in (False, True):
+        tracker = StreamingTracker(stub, rig, CAM, DEPTHS, TrackerConfig(update_reset="on", reset_moves_output=moves))
+        tracker.add_speaker("p", seq.frame(CAM, 0), tuple(seq.truth(CAM)["person1"].face_box[0]))
+        tracker.push_audio(seq.audio.read(0, int(seq.times[1] * FS)))
+        e = tracker.push_frame(seq.frame(CAM, 1), float(seq.times[1]))[0]
+        assert _tags(e.state) == {"reset"}
+        assert ((e.u, e.v) == tracker.speakers["p"].centre) == moves
+
+
+def test_sot_default_applies_no_update(model, seq, rig):
+    t = track_sequence(_stubbed(model, 0.99), seq, CAM, init_boxes={"p": (136, 106, 28, 28)}, depths=DEPTHS,
+                       progress=False)[0]
+    assert not any(_tags(s) & {"update", "reset"} for s in t.state)
+    on = track_sequence(_stubbed(model, 0.99), seq, CAM, init_boxes={"p": (136, 106, 28, 28)}, depths=DEPTHS,
+                        config=TrackerConfig(update_reset="on"), progress=False)[0]
+    assert all("update" in _tags(s) for s in on.state)
+
+
+def test_no_face_falls_back_to_the_search_box(model, seq, rig):
+    blind = _stubbed(model, 0.96)
+    blind.config = dataclasses.replace(blind.config, theta_v=1e9)  # O_t never found
+    t = track_sequence(blind, seq, CAM, depths=DEPTHS, progress=False)[0]
+    assert all("no-face" in _tags(s) for s in t.state) and np.isfinite(t.xyz).all()
+
+
+def test_default_depths(seq, rig):
+    torch.testing.assert_close(default_depths(seq, CAM), av163_depths("seq24", CAM))
