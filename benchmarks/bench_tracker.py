@@ -22,7 +22,8 @@ import torch
 import avgeom
 from avgeom.maps import av163_depths, vggcf
 from stnet.model import STNet
-from stnet.tracker import GRID_STEP, StreamingTracker, TrackerConfig, _fuse, _observe
+from stnet.model.stnet import TemplateFeatures
+from stnet.tracker import GRID_STEP, StreamingTracker, TrackerConfig
 
 FPS, CAM = 25.0, "cam1"
 
@@ -77,7 +78,7 @@ def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: s
     gcf = torch.rand(speakers, 3, 40, 40) * 0.3
     with model.inference():
         z = torch.cat([tracker.speakers[s].template for s in tracker.speakers])
-        net = _timed(lambda: _fuse(model, _observe(model, z, crops)[0], gcf), frames)
+        net = _timed(lambda: model.fuse(model.observe(TemplateFeatures(z), crops)[0], gcf), frames)
     median = statistics.median(per_frame)
     return {"median_ms": 1e3 * median, "min_ms": 1e3 * min(per_frame), "fps": 1 / median,
             "vggcf_ms": 1e3 * statistics.median(vg), "model_ms": 1e3 * statistics.median(net)}

@@ -34,7 +34,7 @@ from avgeom.maps import VGGCF, AcousticSetup, GCCStream, Selection, av163_depths
 from .crops import search_crop, template
 from .data.sequence import AudioSource, Sequence
 from .model import STNet
-from .model.visual import VisualFeatures
+from .model.stnet import TemplateFeatures
 from .tracks import Track
 
 GRID_STEP = 3.0
@@ -182,11 +182,12 @@ class StreamingTracker:
         cuts = [search_crop(image, self.speakers[s].centre, self.model.config.crop_size) for s in ids]
         with _inference(self.model):
             crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
-            visual, observation = _observe(self.model, torch.cat([self.speakers[s].template for s in ids]), crops)
+            templates = TemplateFeatures(torch.cat([self.speakers[s].template for s in ids]))
+            visual, observation = self.model.observe(templates, crops)
             origins = torch.tensor([o for _, o in cuts], dtype=torch.float64)
             faces = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
             maps = [self._vggcf(gcc, face, origin) for face, origin in zip(faces, origins)]
-            position, quality = _fuse(self.model, visual, torch.stack([m.maps for m in maps]))
+            position, quality = self.model.fuse(visual, torch.stack([m.maps for m in maps]))
             uv = origins + position.double()
             return [self._finish(s, image, uv[i], faces[i], maps[i].depth, float(quality[i]), list(tags))
                     for i, s in enumerate(ids)]
@@ -293,18 +294,6 @@ def _inference(model: STNet) -> Any:
     (switching modes walks every submodule: about 1 ms a frame)."""
     return model.inference() if model.training else torch.inference_mode()
 
-
-
-def _observe(model: STNet, template: Tensor, crops: Tensor) -> tuple[VisualFeatures, Any]:
-    """Visual branch only: f^v and the observation O_t, before the audio maps (which O_t guides) exist."""
-    visual = model.visual(template, crops)
-    return visual, model._observe(visual)
-
-
-def _fuse(model: STNet, visual: VisualFeatures, gcf: Tensor) -> tuple[Tensor, Tensor]:
-    """The rest of `STNet.forward` on the visual features: position (B, 2) crop px and quality (B,)."""
-    tokens = model.fusion(visual.fused, model.audio(gcf))
-    return model.position_head(tokens.fused), model.quality(tokens.visual, tokens.audio, tokens.fused)
 
 
 def _face(observation: Any, origin: Tensor) -> Box | None:

@@ -447,3 +447,17 @@ def test_checkpoint_corrupted(lite: STNet, tmp_path, damage: str) -> None:
         path.write_bytes(bytes(data))
     with pytest.raises(CheckpointError, match=r"lite\.safetensors: "):
         load_checkpoint(path)
+
+
+def test_observe_then_fuse_equals_forward():
+    model = STNet("lite")
+    crop = torch.rand(2, 3, 120, 120, generator=torch.Generator().manual_seed(0)) * 255
+    gcf = torch.rand(2, 3, 40, 40, generator=torch.Generator().manual_seed(1)) * 0.3
+    with model.inference():
+        z = model.embed_template(torch.rand(2, 3, model.config.template_size, model.config.template_size) * 255)
+        full = model(z, crop, gcf)
+        visual, observation = model.observe(z, crop)
+        position, quality = model.fuse(visual, gcf)
+    torch.testing.assert_close(position, full.position, rtol=0, atol=0)
+    torch.testing.assert_close(quality, full.quality, rtol=0, atol=0)
+    torch.testing.assert_close(observation.center, full.observation.center, rtol=0, atol=0)

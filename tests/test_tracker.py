@@ -20,8 +20,6 @@ from stnet.tracker import (
     Estimate,
     StreamingTracker,
     TrackerConfig,
-    _fuse,
-    _observe,
     decide,
     default_depths,
     initial_boxes,
@@ -168,19 +166,6 @@ def test_3d_is_the_backprojection_at_an_acoustic_depth(model, seq, rig, tracks):
     shifted = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(z_offset_m=-0.1), progress=False)
     np.testing.assert_allclose(shifted[0].xyz[:, 2], tracks[0].xyz[:, 2] - 0.1, atol=1e-12)
     np.testing.assert_array_equal(shifted[0].uv, tracks[0].uv)
-
-
-def test_two_stages_equal_the_model_forward(model, seq):
-    crop = torch.from_numpy(seq.frame(CAM, 0)[100:220, 100:220]).permute(2, 0, 1)[None].float().repeat(2, 1, 1, 1)
-    gcf = torch.rand(2, 3, 40, 40, generator=torch.Generator().manual_seed(0)) * 0.3
-    with model.inference():
-        z = model.embed_template(torch.rand(2, 3, 103, 103, generator=torch.Generator().manual_seed(1)) * 255)
-        full = model(z, crop, gcf)
-        visual, observation = _observe(model, z.features, crop)
-        position, quality = _fuse(model, visual, gcf)
-    torch.testing.assert_close(position, full.position, rtol=0, atol=0)
-    torch.testing.assert_close(quality, full.quality, rtol=0, atol=0)
-    torch.testing.assert_close(observation.center, full.observation.center, rtol=0, atol=0)
 
 
 def test_first_frames_without_audio_history(model, rig):

@@ -105,17 +105,27 @@ class STNet(nn.Module):
     def forward(self, template: Tensor | TemplateFeatures, crop: Tensor, gcf: Tensor) -> STNetOutput:
         """One step. template: image (B, 3, T, T) or cached `TemplateFeatures`; crop: (B, 3, S, S) RGB
         0..255; gcf: the raw vgGCF maps (B, m2, G, G) of that crop. See the module docstring."""
+        if not crop.shape[0] == gcf.shape[0]:
+            raise ValueError(f"batch sizes differ: crop {crop.shape[0]}, gcf {gcf.shape[0]}")
+        visual, observation = self.observe(template, crop)
+        position, quality = self.fuse(visual, gcf)
+        return STNetOutput(position, quality, observation)
+
+    def observe(self, template: Tensor | TemplateFeatures, crop: Tensor) -> tuple[VisualFeatures, VisualObservation]:
+        """The visual branch alone: features f^v and the observation O_t. A tracker calls this first, since
+        O_t guides the vgGCF maps that `fuse` then needs; `forward` = `observe` + `fuse`."""
         z = template if isinstance(template, TemplateFeatures) else self.embed_template(template)
         _check_image("crop", crop, self.config.crop_size)
-        if not z.features.shape[0] == crop.shape[0] == gcf.shape[0]:
-            raise ValueError(
-                f"batch sizes differ: template {z.features.shape[0]}, crop {crop.shape[0]}, gcf {gcf.shape[0]}"
-            )
+        if z.features.shape[0] != crop.shape[0]:
+            raise ValueError(f"batch sizes differ: template {z.features.shape[0]}, crop {crop.shape[0]}")
         visual = self.visual(z.features, crop)
+        return visual, self._observe(visual)
+
+    def fuse(self, visual: VisualFeatures, gcf: Tensor) -> tuple[Tensor, Tensor]:
+        """Audio branch, cross-modal attention and heads on the visual features of `observe`:
+        position (B, 2) crop pixels and quality (B,)."""
         tokens = self.fusion(visual.fused, self.audio(gcf))
-        position = self.position_head(tokens.fused)
-        quality = self.quality(tokens.visual, tokens.audio, tokens.fused)
-        return STNetOutput(position, quality, self._observe(visual))
+        return self.position_head(tokens.fused), self.quality(tokens.visual, tokens.audio, tokens.fused)
 
     @contextmanager
     def inference(self) -> Iterator[STNet]:
