@@ -1,0 +1,38 @@
+"""The `stnet` command: `stnet <command> --help` for each command's options."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import demo, track_cli
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="stnet", description="STNet audio-visual speaker tracking on calibrated rigs (AV16.3 built in).")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    demo.add_parser(sub)
+    track_cli.add_parser(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        summary = args.run(args)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"stnet {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    if getattr(args, "json", False):
+        print(json.dumps(summary, indent=1, default=str))
+    return 0
+
+
+def output_dir(path: str | Path) -> Path:
+    """Create (if needed) and return an output folder."""
+    p = Path(path)
+    p.mkdir(parents=True, exist_ok=True)
+    return p

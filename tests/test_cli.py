@@ -1,0 +1,65 @@
+"""The `stnet` command: help texts and the demo on a fresh output folder."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from stnet.cli import main
+
+
+def test_help_lists_commands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    assert "demo" in capsys.readouterr().out
+
+
+def test_demo_writes_picture_and_summary(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "out"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (tmp_path / "out" / "rig.png").stat().st_size > 10_000
+    saved = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert sorted(saved["cameras"]) == ["cam1", "cam2", "cam3"]
+    for cam in summary["cameras"].values():
+        assert len(cam["depths_m"]) == 9 and cam["grid"] == [96, 120]
+        assert 0 < min(cam["points_in_room_per_plane"]) <= max(cam["points_in_room_per_plane"]) <= 11520
+
+
+def test_module_entry_point_reports_errors(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "stnet", "demo", "--out", str(tmp_path), "--sequence", "seq99"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "seq99" in r.stderr
+
+
+def test_track_command_writes_every_output(tmp_path, rig, capsys):
+    """`stnet track` on a sequence stored in the AV16.3 layout, with a (random) lite checkpoint."""
+    import torch
+    from _scenes import CAM, BlobSequence
+
+    from stnet.data.av163 import write_av163_sequence
+    from stnet.model import STNet, save_checkpoint
+
+    blobs = BlobSequence(rig, frames=8)
+    n = len(blobs.times)
+    folder = write_av163_sequence(
+        tmp_path, "blobs", "av16.3", {CAM: (blobs.frame(CAM, i) for i in range(n))}, {CAM: blobs.times},
+        blobs.audio.read(0, blobs.audio.num_samples), 16000, {CAM: blobs.truth(CAM)})
+    torch.manual_seed(0)
+    save_checkpoint(STNet("lite"), tmp_path / "lite.safetensors")
+    out = tmp_path / "out"
+    assert main(["track", str(folder), "--camera", CAM, "--weights", str(tmp_path / "lite.safetensors"),
+                 "--out", str(out), "--video", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["speakers"] == ["person1", "person2"] and summary["frames"] == n
+    for name in ("tracks.csv", "tracks.json", "trajectories.png", "overlay.mp4"):
+        assert (out / name).stat().st_size > 0, name
+    assert not [p for p in out.iterdir() if p.is_dir()]  # no temporary folder left behind
+
+
+def test_track_command_errors(tmp_path, capsys):
+    assert main(["track", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "weights" in capsys.readouterr().err
