@@ -421,13 +421,15 @@ def write_av163_sequence(
     audio_start: float = AUDIO_START_S,
     jpeg_quality: int = 95,
     overwrite: bool = False,
+    extra_files: Mapping[str, str] | None = None,
 ) -> Path:
     """Write a sequence in the AV16.3 layout to `folder/name/` and return that path.
 
     frames: per camera ("cam<c>", cameras of the rig), RGB uint8 (H, W, 3) images, consumed once (a
     generator is fine). frame_times: (F,) seconds on the audio clock, whole 1/25 s frames, increasing.
     audio: (M, N) float in [-1, 1], M = the rig's microphones, at `fs` Hz. truth: per camera, per person
-    ("person<p>"), F rows each. video: "jpg" (frame folders) or "avi" (Motion-JPEG).
+    ("person<p>"), F rows each. video: "jpg" (frame folders) or "avi" (Motion-JPEG). extra_files: more
+    text files to store in the folder, {file name: content} (e.g. a simulator's scene description).
 
     The files are the module docstring's. Everything is written to a temporary folder that replaces
     `folder/name` only when complete; nothing is left behind on failure.
@@ -464,6 +466,10 @@ def write_av163_sequence(
         (out / files.info()).write_text(json.dumps(
             {"layout": "AV16.3", "written_by": "stnet", "rig": _stored_rig(rig_name_or_folder, out),
              "audio_start_timecode_s": audio_start}, indent=2, sort_keys=True) + "\n")
+        for file_name, text in (extra_files or {}).items():
+            if Path(file_name).name != file_name:
+                raise ValueError(f"extra_files: {file_name!r} must be a plain file name")
+            (out / file_name).write_text(text)
     return Path(folder) / name
 
 

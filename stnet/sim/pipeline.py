@@ -1,0 +1,276 @@
+"""Simulate a scene end to end and store it in the AV16.3 layout: `simulate` and `simulate_split`.
+
+Work is spread over `workers` processes (default: the CPU count, at most 4): first the audio's
+image-source batches, then the video in chunks of one second per camera, which are handed to the
+writer in order as they finish (a few chunks ahead at most, so memory stays bounded). Results do not
+depend on the number of workers: every random draw comes from a generator seeded by (seed, stream,
+camera, frame) or by the scene's own draws.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from stnet.data.av163 import write_av163_sequence
+
+from .audio import Acoustics, simulate_audio
+from .body import body, mouth
+from .render import CameraRenderer, PersonState, exposure_at, single_threaded
+from .scenarios import make_scene
+from .scene import Scene
+from .splits import split_entries
+from .truth import ground_truth
+from .voice import mouth_opening, speech
+
+SHUTTER = 0.02
+"""Exposure time of a frame, seconds (half the 25 fps frame period)."""
+
+CHUNK = 25
+"""Frames per video task."""
+
+AUDIO_STREAM, VIDEO_STREAM, CAMERA_STREAM = 1, 2, 3
+"""Random streams: default_rng([seed, stream, ...])."""
+
+
+@dataclass(frozen=True)
+class VideoJob:
+    """What a worker needs to render frames: the scene, one renderer per camera, each person's mouth
+    opening at every frame (P, F) in [0, 1], the exposure time (s, 0 = no motion blur) and the noise seed."""
+
+    scene: Scene
+    renderers: Mapping[str, CameraRenderer]
+    openings: np.ndarray
+    shutter: float
+    seed: int
+
+    def frames(self, cam: str, numbers: Sequence[int]) -> list[np.ndarray]:
+        """Video frames (H, W, 3) uint8 of camera `cam` at frame numbers `numbers` (frame n at n / fps s)."""
+        scene, renderer = self.scene, self.renderers[cam]
+        t = np.asarray(numbers, dtype=float) / scene.fps
+        floor = scene.room.floor_z
+        bodies = [body(p, t, floor) for p in scene.people]
+        motion = [body(p, t + self.shutter / 2, floor).center - body(p, t - self.shutter / 2, floor).center
+                  if self.shutter > 0 else None for p in scene.people]
+        opening = self.openings[:, np.asarray(numbers)]
+        cam_index = list(scene.rig.cameras).index(cam)
+        out = []
+        for k, n in enumerate(numbers):
+            people = [PersonState(b.center[k], b.axes[k], p.appearance, float(o[k]), None if m is None else m[k])
+                      for p, b, o, m in zip(scene.people, bodies, opening, motion)]
+            rng = np.random.default_rng([self.seed, VIDEO_STREAM, cam_index, int(n)])
+            out.append(renderer.frame(people, exposure_at(scene.room, t[k]), rng))
+        return out
+
+
+def simulate(
+    scenario: str,
+    seed: int,
+    out_dir: str | Path,
+    duration: float | None = None,
+    *,
+    rt60: float = 0.4,
+    snr_db: float = 30.0,
+    cameras: Sequence[str] | None = None,
+    voice: str = "procedural",
+    video: str = "jpg",
+    rig: str | Path = "av16.3",
+    name: str | None = None,
+    shutter: float = SHUTTER,
+    max_order: int = 10,
+    video_offsets: Mapping[str, int] | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    overwrite: bool = False,
+) -> Path:
+    """Simulate `scenario` with `seed` and write it to `out_dir/<name>/` (AV16.3 layout); returns that folder.
+
+    duration: seconds (the scenario's default when None). rt60: reverberation time in s (0 = anechoic).
+    snr_db: microphone noise, dB below the speech. cameras: subset of the rig's (all by default).
+    voice: "procedural", "espeak", or wav file(s) of real speech, comma-separated (person k gets file
+    k mod n). video: "jpg" frame folders or "avi". rig: "av16.3" or a calibration folder. shutter:
+    exposure time in s for the motion blur (0: none). max_order: image-source order (see `audio`).
+    video_offsets: per camera, whole frames by which its video starts after the audio (default 0: frame
+    n at n / fps s on the audio clock); a known offset for testing synchronisation. A sidecar
+    `<name>_simulation.json` records the scene (scenario, seed, settings, each person's talk spurts).
+    """
+    if video not in ("jpg", "avi"):
+        raise ValueError(f"video: expected 'jpg' or 'avi', got {video!r}")
+    acoustics = Acoustics(rt60=rt60, snr_db=snr_db, max_order=max_order)
+    scene = make_scene(scenario, seed, duration, rig)
+    unknown = [c for c in cameras or () if c not in scene.rig.cameras]
+    if unknown:
+        raise ValueError(f"cameras: {unknown} not in the rig's {list(scene.rig.cameras)}")
+    cams = [c for c in scene.rig.cameras if not cameras or c in cameras]
+    name = name or f"{scenario}-s{seed}"
+    n_frames = int(np.floor(scene.duration * scene.fps + 1e-9))
+    offsets = {cam: int((video_offsets or {}).get(cam, 0)) for cam in cams}
+    if any(not 0 <= o < n_frames for o in offsets.values()) or set(video_offsets or {}) - set(cams):
+        raise ValueError(f"video_offsets: expected whole frames in [0, {n_frames}) for cameras {cams}, "
+                         f"got {video_offsets}")
+    frames = {cam: np.arange(offsets[cam], n_frames) for cam in cams}
+    dry = _dry_speech(scene, voice)
+    workers = _default_workers() if workers is None else max(1, int(workers))
+    settings = {"rt60_s": rt60, "snr_db": snr_db, "voice": voice, "shutter_s": shutter, "max_order": max_order,
+                "video_offsets_frames": offsets}
+    sidecar = json.dumps(describe(scene, settings), indent=2, sort_keys=True) + "\n"
+    with single_threaded():  # the parallelism is the worker processes'
+        job = _video_job(scene, cams, dry, n_frames, shutter)
+        with _Pool(workers, job) as pool:
+            with tqdm(desc=f"{name} audio", unit="piece", disable=not progress, file=sys.stderr) as bar:
+                audio = _audio(scene, dry, acoustics, pool, bar.update)
+            total = sum(len(f) for f in frames.values())
+            with tqdm(total=total, desc=f"{name} video", unit="frame", disable=not progress, file=sys.stderr) as bar:
+                streams = {cam: _frame_stream(job, cam, frames[cam], pool, bar) for cam in cams}
+                times = {c: f / scene.fps for c, f in frames.items()}
+                path = write_av163_sequence(out_dir, name, rig, streams, times, audio, scene.fs,
+                                            ground_truth(scene, frames), video, overwrite=overwrite,
+                                            extra_files={f"{name}_simulation.json": sidecar})
+    return path
+
+
+def simulate_split(split: str, out_dir: str | Path, **options) -> list[Path]:
+    """Simulate every scene of a benchmark split ("av16.3-sim:train", ":test", or "av16.3-sim" for
+    both) into `out_dir/<part>/<scenario>-s<seed>/`; `options` go to `simulate`."""
+    paths = []
+    for part, entries in split_entries(split).items():
+        for scenario, seed, duration in entries:
+            paths.append(simulate(scenario, seed, Path(out_dir) / part.split(":")[1], duration, **options))
+    return paths
+
+
+def describe(scene: Scene, settings: Mapping) -> dict:
+    """A JSON-ready description of the scene: scenario, seed, duration, settings, and per person the
+    height, voice pitch and talk spurts."""
+    return {"scenario": scene.scenario, "seed": scene.seed, "duration_s": scene.duration, "settings": dict(settings),
+            "people": {p.id: {"height_m": p.height, "f0_hz": p.f0, "talk_spurts_s": p.speech.intervals.tolist()}
+                       for p in scene.people}}
+
+
+def _dry_speech(scene: Scene, voice: str) -> list[np.ndarray]:
+    """Each person's dry speech (N,) float32; a comma-separated list of wav files is shared round-robin."""
+    choices = voice.split(",") if voice not in ("procedural", "espeak") else [voice]
+    return [speech(p.speech, scene.duration, scene.fs, p.f0, np.random.default_rng(p.voice_seed),
+                   choices[k % len(choices)]) for k, p in enumerate(scene.people)]
+
+
+def _video_job(scene: Scene, cams: list[str], dry: list[np.ndarray], n_frames: int, shutter: float) -> VideoJob:
+    """Renderers for `cams` and each person's mouth opening at every frame, from their dry speech."""
+    renderers = {cam: CameraRenderer(scene.rig.cameras[cam], scene.room, _camera_gain(scene.seed, i))
+                 for i, cam in enumerate(scene.rig.cameras) if cam in cams}
+    times = np.arange(n_frames) / scene.fps
+    openings = np.array([mouth_opening(d, scene.fs, times) for d in dry]).reshape(-1, n_frames)
+    return VideoJob(scene, renderers, openings, shutter, scene.seed)
+
+
+def _audio(scene: Scene, dry: list[np.ndarray], acoustics: Acoustics, pool: Executor | None,
+           progress: Callable[[int], object]) -> np.ndarray:
+    def track(person) -> Callable[[np.ndarray], np.ndarray]:
+        return lambda t: mouth(body(person, t, scene.room.floor_z))
+    n = len(dry[0]) if dry else round(scene.duration * scene.fs)
+    talkers = [(d, track(p), p.speech.active(np.arange(n) / scene.fs)) for p, d in zip(scene.people, dry)]
+    return simulate_audio(talkers, scene.room.lo, scene.room.hi, scene.rig.mics.positions.numpy(), scene.fs,
+                          acoustics, np.random.default_rng([scene.seed, AUDIO_STREAM]),
+                          map_fn=pool.map if pool else map, progress=progress)
+
+
+def _frame_stream(job: VideoJob, cam: str, numbers: np.ndarray, pool: Executor | None, bar: tqdm,
+                  ahead: int = 4) -> Iterator[np.ndarray]:
+    """The frames of `cam`, rendered in chunks by `pool` (at most `ahead` chunks queued) or in process."""
+    chunks = [numbers[i:i + CHUNK].tolist() for i in range(0, len(numbers), CHUNK)]
+    if pool is None:
+        for chunk in chunks:
+            for image in job.frames(cam, chunk):
+                bar.update(1)
+                yield image
+        return
+    queued: deque = deque()
+    for chunk in chunks:
+        queued.append(pool.submit(_render, cam, chunk))
+        if len(queued) > ahead:
+            yield from _drain(queued.popleft(), bar)
+    while queued:
+        yield from _drain(queued.popleft(), bar)
+
+
+def _drain(future, bar: tqdm) -> Iterator[np.ndarray]:
+    for image in future.result():
+        bar.update(1)
+        yield image
+
+
+_JOB: VideoJob | None = None
+"""The video job of a worker process, set once when the pool starts."""
+
+
+def _render(cam: str, chunk: list[int]) -> list[np.ndarray]:
+    assert _JOB is not None, "worker started without its video job"
+    return _JOB.frames(cam, chunk)
+
+
+def _camera_gain(seed: int, index: int) -> np.ndarray:
+    """A camera's colour response (3,): each channel within ±6 % (cameras of a rig never quite agree)."""
+    return 1 + np.random.default_rng([seed, CAMERA_STREAM, index]).uniform(-0.06, 0.06, 3)
+
+
+def _default_workers() -> int:
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+class _Pool:
+    """A process pool of `workers` that each hold `job` (None for 1 worker: all runs in this process)."""
+
+    def __init__(self, workers: int, job: VideoJob) -> None:
+        self.workers, self.job = workers, job
+        self.executor: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> ProcessPoolExecutor | None:
+        if self.workers > 1:
+            method = "fork" if sys.platform.startswith("linux") else "spawn"
+            self.executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context(method),
+                                                initializer=_start_worker, initargs=(self.job,))
+        return self.executor
+
+    def __exit__(self, *exc) -> None:
+        if self.executor is not None:
+            self.executor.shutdown(cancel_futures=True)
+
+
+def _start_worker(job: VideoJob) -> None:
+    """Worker set-up: keep the video job; one torch thread (the parallelism is the processes')."""
+    global _JOB
+    _JOB = job
+    torch.set_num_threads(1)
+
+
+DATA_ROOT_ENV = "STNET_DATA"
+
+
+def split_sequences(split: str, root: str | Path | None = None, **options) -> list:
+    """The sequences of a benchmark split, read from `root/<split name>/<part>/<scenario>-s<seed>/` and
+    simulated there first where missing (deterministic: the same bytes every time).
+
+    root: default `$STNET_DATA`, else `./data`. `options` go to `simulate` for missing scenes.
+    """
+    from stnet.data.av163 import read_av163_sequence
+
+    base = Path(root or os.environ.get(DATA_ROOT_ENV, "data")) / split.split(":")[0]
+    sequences = []
+    for part, entries in split_entries(split).items():
+        for scenario, seed, duration in entries:
+            folder = base / part.split(":")[1] / f"{scenario}-s{seed}"
+            if not folder.is_dir():
+                simulate(scenario, seed, folder.parent, duration, **options)
+            sequences.append(read_av163_sequence(folder))
+    return sequences

@@ -1,0 +1,45 @@
+"""Training STNet: samples as the paper makes them, the three stages, distributed and resumable runs.
+
+See ``docs/training.md``.
+"""
+
+from .got10k import PairSet, TrackSequence, read_got10k
+from .pipeline import train
+from .samples import (
+    SampleConfig,
+    SampleSet,
+    cache_sequences,
+    enlarged_box,
+    make_shard,
+    origin_range,
+    random_crop,
+    split,
+)
+from .stages import DEFAULTS, STAGES, Processes, StageSettings, build_task, init_processes, seed_everything, train_stage
+from .tasks import GCFNetTask, STNetTask, VisualTask
+
+__all__ = [
+    "DEFAULTS",
+    "STAGES",
+    "GCFNetTask",
+    "PairSet",
+    "Processes",
+    "STNetTask",
+    "SampleConfig",
+    "SampleSet",
+    "StageSettings",
+    "TrackSequence",
+    "VisualTask",
+    "build_task",
+    "cache_sequences",
+    "enlarged_box",
+    "init_processes",
+    "make_shard",
+    "origin_range",
+    "random_crop",
+    "read_got10k",
+    "seed_everything",
+    "split",
+    "train",
+    "train_stage",
+]

@@ -1,0 +1,88 @@
+"""``stnet train``: the training stages from the command line (``stnet train --help``).
+
+Under ``torchrun --nproc-per-node N -m stnet train ...`` the same command trains with N processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..data import Sequence, read_av163_sequence
+from ..model import get_preset
+from .pipeline import train
+from .samples import SampleConfig
+from .stages import DEFAULTS, STAGES
+
+SplitResolver = Callable[[str], list[Sequence]]
+
+
+def add_train_parser(subparsers: argparse._SubParsersAction, resolve_split: SplitResolver | None = None) -> None:
+    """Add ``train`` to a ``stnet`` sub-command parser. `resolve_split` turns a split name such as
+    ``av16.3-sim:train`` into sequences (None: only folders are accepted)."""
+    d = DEFAULTS
+    p = subparsers.add_parser(
+        "train", help="train STNet: visual and GCFNet pre-training, then the whole network",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            "Train the STNet stages on sequences in the AV16.3 layout (with face boxes) or named splits.\n"
+            "Stages: visual (Siamese branch, logistic score-map loss), gcfnet (audio CNN, pseudo-label MSE,\n"
+            "early stopping), stnet (all branches from the pre-trained ones, position + quality MSE), or all.\n"
+            f"Defaults: visual Adam {d['visual'].lr:g} batch {d['visual'].batch}; gcfnet Adam {d['gcfnet'].lr:g} "
+            f"batch {d['gcfnet'].batch} patience {d['gcfnet'].patience};\nstnet SGD {d['stnet'].lr:g} momentum "
+            f"{d['stnet'].momentum} batch {d['stnet'].batch}, StepLR({d['stnet'].step_size}, {d['stnet'].gamma}); "
+            f"{d['stnet'].epochs} epochs each.\n"
+            "Writes OUT/samples/ (cached samples), OUT/<stage>/ (checkpoints, log.csv, log.json, validation\n"
+            "figures) and OUT/train.json. Run under torchrun for several processes (DDP)."),
+        epilog="example: stnet train --stage all --data data/seq01 data/seq02 --preset lite --out runs/lite")
+    p.add_argument("--stage", choices=[*STAGES, "all"], default="all", help="stage to run (default: all, in order)")
+    p.add_argument("--data", nargs="+", required=True, metavar="DIR",
+                   help="sequence folders (AV16.3 layout) or split names such as av16.3-sim:train")
+    p.add_argument("--preset", default="lite", help="model preset: lite, paper, reference (default: lite)")
+    p.add_argument("--out", required=True, metavar="RUNDIR", help="run folder")
+    p.add_argument("--epochs", type=int, help="epochs per stage (default: 50)")
+    p.add_argument("--batch", type=int, help="batch per process (default: per stage, see above)")
+    p.add_argument("--lr", type=float, help="learning rate of every stage run (default: per stage)")
+    p.add_argument("--seed", type=int, default=1, help="seed of samples, split, initialisation, order (default 1)")
+    p.add_argument("--resume", action="store_true", help="continue each stage from its last finished epoch")
+    p.add_argument("--split", choices=("random", "block"), default="random",
+                   help="validation split: random by frame (reference) or the last block of each shard")
+    p.add_argument("--val-fraction", type=float, default=0.2, help="validation share (default 0.2)")
+    p.add_argument("--frame-step", type=int, default=1, help="use every n-th annotated frame (default 1)")
+    p.add_argument("--cache", metavar="DIR", help="sample cache folder (default: RUNDIR/samples)")
+    p.add_argument("--got10k", metavar="ROOT", help="GOT-10k root: visual pre-training on its pairs instead")
+    p.add_argument("--init-visual", metavar="CKPT", help="visual checkpoint for the stnet stage")
+    p.add_argument("--init-gcfnet", metavar="CKPT", help="GCFNet checkpoint for the stnet stage")
+    p.add_argument("--workers", type=int, help="DataLoader worker processes (default 0)")
+    p.add_argument("--device", help="cpu or cuda (default: cuda when available)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    p.set_defaults(run=run_train, resolve_split=resolve_split)
+
+
+def resolve_data(items: list[str], resolve_split: SplitResolver | None) -> list[Sequence]:
+    """Sequences of --data: existing folders are read as AV16.3-layout sequences, other names go to
+    `resolve_split`."""
+    sequences: list[Sequence] = []
+    for item in items:
+        if Path(item).is_dir():
+            sequences.append(read_av163_sequence(item))
+        elif ":" in item and resolve_split is not None:
+            sequences += resolve_split(item)
+        else:
+            raise FileNotFoundError(f"--data: {item!r} is not a sequence folder"
+                                    + ("" if resolve_split is None else " or a split name (NAME:PART)"))
+    return sequences
+
+
+def run_train(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the stages of `args` (see `add_train_parser`); returns the run summary."""
+    stages = list(STAGES) if args.stage == "all" else [args.stage]
+    init = {k: v for k, v in (("visual", args.init_visual), ("gcfnet", args.init_gcfnet)) if v}
+    return train(stages, resolve_data(args.data, getattr(args, "resolve_split", None)), get_preset(args.preset),
+                 args.out, seed=args.seed, resume=args.resume, split_mode=args.split, val_fraction=args.val_fraction,
+                 samples=SampleConfig(frame_step=args.frame_step), cache=args.cache, got10k=args.got10k,
+                 settings={"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "workers": args.workers},
+                 init=init, progress=not args.no_progress, device=args.device)
