@@ -1,0 +1,264 @@
+"""The Global Coherence Field: the mean over microphone pairs of their GCC at each point's delays.
+
+    GCF_t(q) = (1 / P) sum_p GCC_t[p, index(q, p)]
+
+`gcf` and `GCFOperator` read the GCC at integer lag indices (a `LagTable`), the reference's semantics.
+`GCFOperator` is the fast path for a lag table used many times (a camera grid): it stores the look-ups
+as one sparse matrix (points x pair-lags), and, where neighbouring points share most of their lags, only
+the lags that change from one point to the next along a grid axis, followed by a cumulative sum (about a
+sixth to a quarter of the look-ups on AV16.3's 3 px image grids).
+
+`gcf_fractional` and `gcf_at` read the GCC between lags (linear or Catmull-Rom cubic interpolation) and
+are differentiable with respect to the delays, hence to source points, microphone positions and, through
+a camera, to pixels and depths.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import torch
+
+from ._convert import as_tensor, returns_input_kind
+from .tdoa import SPEED_OF_SOUND, LagTable, tdoa
+
+_CHUNK = 4096
+"""Points per block in `gcf_fractional`, bounding its (frames, points, pairs, taps) temporaries."""
+
+
+class GCFOperator:
+    """The integer-lag GCF of a fixed lag table, precomputed as a sparse matrix.
+
+    Parameters
+    ----------
+    lag_index : (..., P) integers in [0, width), or a `LagTable`
+        GCC lag-axis index of each point and pair.
+    width : int
+        Lags per GCC row, 2 max_lag + 1 (checked against a `LagTable`).
+    mask : (...) bool, optional
+        False for points whose value is set to 0 (the reference's room mask).
+    encoding : {"auto", "rows", "diff"}
+        "rows": one sparse row of P look-ups per point. "diff": the first point of each line along the
+        point axis with the fewest lag changes reads all P lags, the others only the changes, then a
+        cumulative sum (rows when no axis has two points). "auto" picks the one with fewer look-ups.
+
+    Calling it on GCC frames (T, P, width) gives the GCF (T, ...) in the GCC's dtype, equal to the plain
+    sum to float64 rounding.
+    """
+
+    def __init__(self, lag_index: Any, width: int, mask: Any = None, encoding: str = "auto") -> None:
+        idx = _checked_index(lag_index, width)
+        self.shape = tuple(idx.shape[:-1])
+        self.pairs, self.width = idx.shape[-1], width
+        self.mask = None if mask is None else _checked_mask(mask, self.shape)
+        flat = idx.reshape(-1, self.pairs) + torch.arange(self.pairs) * width
+        if encoding not in ("auto", "rows", "diff"):
+            raise ValueError(f"encoding: expected 'auto', 'rows' or 'diff', got {encoding!r}")
+        self.axis = None if encoding == "rows" else _diff_axis(idx, self.mask, force=encoding == "diff")
+        if self.axis is None:
+            keep = None if self.mask is None else self.mask.reshape(-1)
+            self.matrix = _rows_matrix(flat, self.pairs * width, keep)
+        else:
+            self.matrix = _diff_matrix(idx, flat, self.axis, self.pairs * width)
+
+    @property
+    def nnz(self) -> int:
+        """Look-ups per GCC frame."""
+        return self.matrix.values().numel()
+
+    def __call__(self, gcc: Any, dtype: torch.dtype | None = None) -> torch.Tensor:
+        """GCF (T, ...) of GCC frames (T, P, width), in `dtype` (default the GCC's; sums run in float64)."""
+        g = as_tensor(gcc, "gcc")
+        if g.ndim != 3 or g.shape[1:] != (self.pairs, self.width):
+            raise ValueError(f"gcc: expected shape (T, {self.pairs}, {self.width}), got {tuple(g.shape)}")
+        out = self.matrix @ gcc_columns(g)  # (Q, T)
+        if self.axis is not None:
+            n = len(self.shape)
+            lines = out.reshape(*_moved(self.shape, self.axis), -1).cumsum(n - 1)
+            out = lines.movedim(n - 1, self.axis)
+        out = out.reshape(*self.shape, -1).movedim(-1, 0) / self.pairs
+        if self.mask is not None:
+            out = out * self.mask
+        return out.to(dtype or g.dtype)
+
+
+@returns_input_kind
+def gcf(gcc: Any, lag_index: Any, paired: bool = False) -> torch.Tensor:
+    """GCF of GCC frames (T, P, L) at integer lag indices (..., P) -> (T, ...): the mean over pairs.
+
+    `lag_index` holds GCC lag-axis indices (lag + max_lag), or is a `LagTable`. With ``paired=True`` it
+    has a leading axis of T, (T, ..., P), and frame t is read only at table t. For a table used more than
+    once, build a `GCFOperator` and call it instead.
+    """
+    g = as_tensor(gcc, "gcc")
+    if g.ndim != 3:
+        raise ValueError(f"gcc: expected shape (T, P, lags), got {tuple(g.shape)}")
+    if not paired:
+        return GCFOperator(lag_index, g.shape[-1], encoding="rows")(g)
+    idx = _checked_index(lag_index, g.shape[-1])
+    n_frames, n_pairs, width = g.shape
+    if idx.ndim < 2 or idx.shape[0] != n_frames or idx.shape[-1] != n_pairs:
+        raise ValueError(f"lag_index: expected shape ({n_frames}, ..., {n_pairs}) with paired=True, "
+                         f"got {tuple(idx.shape)}")
+    flat = idx + torch.arange(n_pairs) * width
+    columns = gcc_columns(g)
+    out = [(lookup_matrix(flat[t].reshape(-1, n_pairs), columns.shape[0]) @ columns[:, t]) for t in range(n_frames)]
+    return (torch.stack(out) / n_pairs).reshape(idx.shape[:-1]).to(g.dtype)
+
+
+def gcc_columns(gcc: torch.Tensor) -> torch.Tensor:
+    """GCC frames (T, P, width) as float64 columns (P width, T): the right operand of a look-up matrix."""
+    return gcc.to(torch.float64).reshape(gcc.shape[0], -1).T.contiguous()
+
+
+def lookup_matrix(flat: torch.Tensor, n_cols: int) -> torch.Tensor:
+    """Sparse (Q, n_cols) matrix of ones at flat pair-lag positions (Q, P) int64 (lag index + p width):
+    times `gcc_columns` it sums each point's P look-ups, for every frame at once. No range check."""
+    return _rows_matrix(flat, n_cols, None)
+
+
+@returns_input_kind
+def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> torch.Tensor:
+    """GCF of GCC frames (T, P, L) at fractional lag-axis positions (..., P) -> (T, ...), differentiable.
+
+    `position` is lag + max_lag in (possibly fractional) samples of the GCC's lag axis; values between
+    lags are interpolated with `kernel` "linear" or "cubic" (Catmull-Rom: exact at whole lags, continuous
+    first derivative). Positions outside [0, L - 1] read the edge value.
+    """
+    g = as_tensor(gcc, "gcc")
+    x = as_tensor(position, "position")
+    if g.ndim != 3 or x.ndim == 0 or x.shape[-1] != g.shape[1]:
+        raise ValueError(
+            f"gcc, position: expected (T, P, lags) and (..., P), got {tuple(g.shape)} and {tuple(x.shape)}")
+    dtype = torch.promote_types(g.dtype, x.dtype)
+    g, x = g.to(dtype), x.to(dtype)
+    n_pairs, width = g.shape[1:]
+    table = g.reshape(g.shape[0], -1)
+    offset = (torch.arange(n_pairs) * width)[:, None]
+    blocks = []
+    for block in x.reshape(-1, n_pairs).split(_CHUNK):
+        idx, w = _taps(block, width, kernel)
+        blocks.append((table[:, idx + offset] * w).sum((-1, -2)) / n_pairs)
+    return torch.cat(blocks, dim=1).reshape(g.shape[0], *x.shape[:-1])
+
+
+@returns_input_kind
+def gcf_at(
+    gcc: Any,
+    points: Any,
+    mic_positions: Any,
+    fs: float,
+    pairs: Any = None,
+    c: float = SPEED_OF_SOUND,
+    kernel: str = "cubic",
+) -> torch.Tensor:
+    """GCF of GCC frames (T, P, L) at the exact delays of `points` (..., 3) -> (T, ...), differentiable
+    with respect to the points and the microphone positions (M, 3).
+
+    `fs` is the GCC's lag rate in Hz: the sample rate times `gcc_phat`'s `upsample`; the zero lag is the
+    middle of the L lags. See `gcf_fractional` for `kernel`.
+    """
+    g = as_tensor(gcc, "gcc")
+    if g.ndim != 3 or g.shape[-1] % 2 == 0:
+        raise ValueError(f"gcc: expected shape (T, P, 2 max_lag + 1), got {tuple(g.shape)}")
+    return gcf_fractional(g, tdoa(points, mic_positions, pairs, c) * fs + (g.shape[-1] - 1) / 2, kernel)
+
+
+def _taps(x: torch.Tensor, width: int, kernel: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """Interpolation taps at positions x (..., P): indices and weights (..., P, K), edges replicated."""
+    x = x.clamp(0, width - 1)
+    base = x.detach().floor()
+    t = (x - base)[..., None]
+    if kernel == "linear":
+        steps = torch.tensor([0, 1])
+        w = torch.cat([1 - t, t], dim=-1)
+    elif kernel == "cubic":
+        steps = torch.tensor([-1, 0, 1, 2])
+        t2, t3 = t * t, t * t * t
+        w = torch.cat([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t, t3 - t2], dim=-1) / 2
+    else:
+        raise ValueError(f"kernel: expected 'linear' or 'cubic', got {kernel!r}")
+    idx = (base.to(torch.int64)[..., None] + steps).clamp(0, width - 1)
+    return idx, w
+
+
+def _checked_index(lag_index: Any, width: int) -> torch.Tensor:
+    """Integer GCC lag-axis indices in [0, width) as int64; a `LagTable` is checked against `width`."""
+    if isinstance(lag_index, LagTable):
+        lag_index.check(lag_index.fs, width)
+        lag_index = lag_index.index
+    idx = torch.as_tensor(lag_index)
+    if idx.dtype.is_floating_point or idx.is_complex() or idx.dtype == torch.bool or idx.ndim == 0:
+        raise ValueError(f"lag_index: expected integer GCC lag indices (..., P), got {idx.dtype} {tuple(idx.shape)}")
+    if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= width):
+        lo, hi = int(idx.min()), int(idx.max())
+        raise ValueError(f"lag_index: values in [{lo}, {hi}] outside the GCC's {width} lags [0, {width - 1}]")
+    return idx.to(torch.int64)
+
+
+def _checked_mask(mask: Any, shape: tuple[int, ...]) -> torch.Tensor:
+    m = torch.as_tensor(mask)
+    if m.dtype != torch.bool or tuple(m.shape) != shape:
+        raise ValueError(f"mask: expected bool of shape {shape}, got {m.dtype} {tuple(m.shape)}")
+    return m
+
+
+def _diff_axis(idx: torch.Tensor, mask: torch.Tensor | None, force: bool) -> int | None:
+    """The point axis along which the fewest lags change between neighbours, if encoding the changes
+    along it takes fewer look-ups than one row per (unmasked) point, or if `force`; None otherwise or when
+    no axis has two points."""
+    shape, n_pairs = idx.shape[:-1], idx.shape[-1]
+    candidates = [(n_pairs * math.prod(shape) // shape[a] + 2 * int(torch.count_nonzero(idx.diff(dim=a))), a)
+                  for a in range(len(shape)) if shape[a] > 1]
+    if not candidates:
+        return None
+    nnz, axis = min(candidates)
+    rows_nnz = n_pairs * (math.prod(shape) if mask is None else int(mask.sum()))
+    return axis if force or nnz < rows_nnz else None
+
+
+def _moved(shape: tuple[int, ...], axis: int) -> tuple[int, ...]:
+    return (*shape[:axis], *shape[axis + 1:], shape[axis])
+
+
+def _rows_matrix(flat: torch.Tensor, n_cols: int, keep: torch.Tensor | None) -> torch.Tensor:
+    """CSR matrix with one row of ones per point at its flat pair-lag columns; empty rows where not kept.
+    Columns are sorted within a row since pair p owns columns [p width, (p + 1) width)."""
+    n_rows, n_pairs = flat.shape
+    counts = torch.full((n_rows,), n_pairs, dtype=torch.int64)
+    if keep is not None:
+        counts = counts * keep
+        flat = flat[keep]
+    crow = torch.cat([torch.zeros(1, dtype=torch.int64), counts.cumsum(0)])
+    return _csr(crow, flat.reshape(-1), torch.ones(flat.numel(), dtype=torch.float64), n_rows, n_cols)
+
+
+def _diff_matrix(idx: torch.Tensor, flat: torch.Tensor, axis: int, n_cols: int) -> torch.Tensor:
+    """CSR matrix of lag changes along `axis`: rows in the order of the point shape with `axis` moved last;
+    the first point of each line has +1 at all its lags, the others +1 at new and -1 at old lags.
+
+    Entries are laid out (row, pair, lower column first), which is CSR's sorted order: no sort needed."""
+    f = flat.reshape(idx.shape).movedim(axis, -2)  # (..., n_axis, P)
+    previous = torch.cat([f[..., :1, :], f[..., :-1, :]], dim=-2)
+    new = f != previous
+    new[..., 0, :] = True
+    old = new.clone()
+    old[..., 0, :] = False
+    lower = torch.where(old, torch.minimum(f, previous), f)
+    sign = torch.where(old & (f > previous), -1.0, 1.0).to(torch.float64)  # of the lower column's entry
+    cols = torch.stack([lower, torch.maximum(f, previous)], dim=-1)
+    vals = torch.stack([sign, -sign], dim=-1)
+    valid = torch.stack([new, old], dim=-1)
+    n_rows = math.prod(f.shape[:-1])
+    crow = torch.zeros(n_rows + 1, dtype=torch.int64)
+    crow[1:] = valid.reshape(n_rows, -1).sum(dim=1, dtype=torch.int64).cumsum(0)
+    return _csr(crow, cols[valid], vals[valid], n_rows, n_cols)
+
+
+def _csr(crow: torch.Tensor, col: torch.Tensor, val: torch.Tensor, n_rows: int, n_cols: int) -> torch.Tensor:
+    index = torch.int32 if max(n_cols, val.numel()) < 2**31 else torch.int64
+    with warnings.catch_warnings():  # "sparse CSR support is in beta": we use only construction and matmul
+        warnings.simplefilter("ignore", UserWarning)
+        return torch.sparse_csr_tensor(crow.to(index), col.to(index), val, (n_rows, n_cols), check_invariants=False)

@@ -1,0 +1,146 @@
+"""Time differences of arrival and the integer lag tables the GCF reads.
+
+tau_ij(p) = (|p - m_i| - |p - m_j|) / c seconds: positive when the source is farther from mic i, where
+the GCC-PHAT of pair (i, j) peaks at lag +tau_ij * fs samples (see `gcc_phat`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from ._convert import as_tensor, returns_input_kind
+from .mics import all_pairs
+
+SPEED_OF_SOUND = 340.0
+"""Speed of sound in m/s, the paper's value; every function takes `c` as a parameter."""
+
+_CHUNK = 1 << 15
+"""Points per block when building a lag table, to bound the (points, pairs) float64 temporaries."""
+
+
+@returns_input_kind
+def tdoa(points: Any, mic_positions: Any, pairs: Any = None, c: float = SPEED_OF_SOUND) -> torch.Tensor:
+    """TDOA of sources at `points` (..., 3) for mic pairs (P, 2) -> (..., P) seconds.
+
+    `mic_positions` (M, 3) metres; `pairs` defaults to all i < j. Differentiable with respect to both
+    the points and the microphone positions (except at a microphone, where a distance has no gradient).
+    """
+    X = as_tensor(points, "points")
+    m = as_tensor(mic_positions, "mic_positions")
+    if X.ndim == 0 or X.shape[-1] != 3:
+        raise ValueError(f"points: expected shape (..., 3), got {tuple(X.shape)}")
+    m = _check_mics(m)
+    dtype = torch.promote_types(X.dtype, m.dtype)
+    pairs = checked_pairs(pairs, m.shape[0])
+    return path_differences(X.to(dtype), m.to(dtype), pairs, 1.0 / c)
+
+
+def path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
+                     offset: torch.Tensor | None = None) -> torch.Tensor:
+    """scale (|p - m_i| - |p - m_j|) + offset for points (..., 3) and checked pairs (P, 2) -> (..., P).
+
+    The differences are one product of the scaled distances with the pairs' +1 / -1 incidence matrix
+    (exact: one non-zero term on each side), plus `offset` (P,) if given. scale = 1 / c gives
+    the TDOA in seconds, fs / c the delay in samples.
+    """
+    d = torch.cdist(points.reshape(-1, 3), mics, compute_mode="donot_use_mm_for_euclid_dist") * scale
+    incidence = torch.zeros(mics.shape[0], pairs.shape[0], dtype=d.dtype)
+    column = torch.arange(pairs.shape[0])
+    incidence[pairs[:, 0], column] += 1
+    incidence[pairs[:, 1], column] -= 1
+    out = d @ incidence
+    if offset is not None:
+        out += offset.to(d.dtype)
+    return out.reshape(*points.shape[:-1], pairs.shape[0])
+
+
+def max_lag_samples(mic_positions: Any, pairs: Any, fs: float, c: float = SPEED_OF_SOUND) -> int:
+    """Largest |rint(tau * fs)| the geometry allows: ceil(max |m_i - m_j| * fs / c) samples.
+
+    `pairs` None means all pairs. AV16.3 (1.0 m largest spacing, 16 kHz, 340 m/s): 48.
+    """
+    m = _check_mics(as_tensor(mic_positions, "mic_positions", torch.float64))
+    i, j = checked_pairs(pairs, m.shape[0]).unbind(-1)
+    spacing = float((m[i] - m[j]).norm(dim=-1).max())
+    return math.ceil(spacing * fs / c - 1e-9)
+
+
+@dataclass(frozen=True)
+class LagTable:
+    """Integer TDOAs ``rint(tau * fs)`` (..., P) int64 samples for GCC frames at `fs` Hz keeping
+    lags -max_lag ... +max_lag; `index` is the position on the GCC lag axis (lag + max_lag)."""
+
+    lags: torch.Tensor
+    fs: float
+    max_lag: int
+
+    @property
+    def index(self) -> torch.Tensor:
+        """GCC lag-axis indices (..., P) int64, in [0, 2 max_lag]."""
+        return self.lags + self.max_lag
+
+    def check(self, fs: float, width: int | None = None) -> None:
+        """Raise ValueError unless this table fits GCC frames at `fs` Hz of `width` lags."""
+        if abs(fs - self.fs) > 1e-9 * self.fs:
+            raise ValueError(
+                f"fs: this lag table was built for {self.fs:g} Hz audio, not {fs:g} Hz; build one per sample rate")
+        if width is not None and width != 2 * self.max_lag + 1:
+            raise ValueError(
+                f"gcc: expected {2 * self.max_lag + 1} lags (max_lag {self.max_lag} of the lag table), got {width}")
+
+
+def lag_table(
+    points: Any,
+    mic_positions: Any,
+    fs: float,
+    pairs: Any = None,
+    c: float = SPEED_OF_SOUND,
+    max_lag: int | None = None,
+) -> LagTable:
+    """Integer lags rint(tau * fs) of `points` (..., 3) for GCC frames at `fs` Hz, rounding half to even
+    as numpy's rint (the reference's rint(tau fs + 640) agrees, 640 being even).
+
+    `max_lag` defaults to `max_lag_samples`; a smaller one raises if a lag exceeds it.
+    """
+    X = as_tensor(points, "points", torch.float64)
+    m = as_tensor(mic_positions, "mic_positions", torch.float64)
+    if not torch.isfinite(X).all():
+        raise ValueError("points: contains NaN or infinite values (e.g. pixels the camera cannot image)")
+    pairs = checked_pairs(pairs, _check_mics(m).shape[0])
+    bound = max_lag_samples(m, pairs, fs, c)
+    max_lag = bound if max_lag is None else max_lag
+    lags = rounded_path_differences(X, m, pairs, fs / c)
+    if max_lag < bound and lags.numel() and int(lags.abs().max()) > max_lag:
+        raise ValueError(f"max_lag: {max_lag} samples is less than the largest lag {int(lags.abs().max())}")
+    return LagTable(lags, float(fs), int(max_lag))
+
+
+def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
+                             offset: torch.Tensor | None = None) -> torch.Tensor:
+    """rint(`path_differences`) as int64 (..., P), in blocks of points to bound the temporaries."""
+    blocks = [path_differences(b, mics, pairs, scale, offset).round_() for b in points.reshape(-1, 3).split(_CHUNK)]
+    out = blocks[0] if len(blocks) == 1 else torch.cat(blocks)
+    return out.to(torch.int64).reshape(*points.shape[:-1], pairs.shape[0])
+
+
+def checked_pairs(pairs: Any, num_mics: int) -> torch.Tensor:
+    """Pairs (P, 2) int64 with indices in [0, num_mics); all i < j when `pairs` is None."""
+    if pairs is None:
+        return all_pairs(num_mics)
+    p = torch.as_tensor(pairs)
+    if p.dtype.is_floating_point or p.is_complex() or p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
+        raise ValueError(f"pairs: expected integer indices of shape (P, 2), got {p.dtype} {tuple(p.shape)}")
+    p = p.to(torch.int64)
+    if (p < 0).any() or (p >= num_mics).any():
+        raise ValueError(f"pairs: mic index out of range for {num_mics} microphones (channels)")
+    return p
+
+
+def _check_mics(m: torch.Tensor) -> torch.Tensor:
+    if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] < 2:
+        raise ValueError(f"mic_positions: expected shape (M, 3) with M >= 2, got {tuple(m.shape)}")
+    return m

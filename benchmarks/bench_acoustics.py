@@ -1,0 +1,174 @@
+"""Acoustic measurement: ours against a plain numpy implementation written the way the reference does it.
+
+Same run, same inputs (the AV16.3 rig, cam1, seq24's depths, 16 mics / 120 pairs, a simulated white-noise
+source at 20 dB SNR). Prints a markdown table; times are the median (and best) of repeated runs on this
+machine's CPU threads.
+
+    python benchmarks/bench_acoustics.py [--frames N] [--plain-frames N] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from statistics import median
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the plain implementation (test oracle)
+
+from _reference import (
+    plain_backproject,
+    plain_gcc_frames,
+    plain_lag_index,
+    plain_mask,
+    plain_stgcf,
+    plain_vggcf,
+)
+
+import avgeom
+from avgeom.framing import Framing
+from avgeom.gcc import gcc_phat
+from avgeom.gcf import GCFOperator
+from avgeom.grids import box_grid, image_grid
+from avgeom.maps import AcousticSetup, GCCStream, MapGrid, StGCFStream, av163_depths, vggcf
+from avgeom.roomsim import simulate
+
+FACE = (190.0, 105.0, 25.0, 30.0)
+SEARCH = (142.0, 60.0, 120.0, 120.0)
+
+
+def timed(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """(median, best) seconds of `repeat` calls after one warm-up call."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return median(times), min(times)
+
+
+def audio(rig, seconds: float) -> np.ndarray:
+    cam = rig.cameras["cam1"]
+    source = cam.backproject(np.array([200.0, 120.0]), np.float64(2.55))
+    noise = np.random.default_rng(0).standard_normal(int(seconds * rig.fs))
+    return simulate(noise, source, rig.mics.positions.numpy(), rig.fs, snr_db=20, seed=0)
+
+
+def plain_stgcf_frame(history: list[np.ndarray], cam, uv: np.ndarray, depths: np.ndarray, mics: np.ndarray,
+                      pairs: np.ndarray) -> tuple[list[int], list[int], int]:
+    """One video frame of the reference's full-frame stGCF: everything recomputed, 1281-lag GCC."""
+    points = plain_backproject(cam, uv, depths)
+    mask = plain_mask(points)
+    lags = plain_lag_index(points, mics, pairs, 16000, 640)
+    t, k, _, best = plain_stgcf(np.stack(history), lags, mask, m2=1)
+    return t, k, best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=200, help="video frames streamed through ours")
+    parser.add_argument("--plain-frames", type=int, default=3, help="video frames through the plain version")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    rig = avgeom.load_rig("av16.3")
+    cam = rig.cameras["cam1"]
+    depths = av163_depths("seq24", "cam1")
+    setup = AcousticSetup.from_rig(rig)
+    mics, pairs = setup.mic_positions.numpy(), setup.pairs.numpy()
+    framing = Framing.from_seconds(rig.fs)
+    first = 8  # the first video frame with 15 audio frames of history
+    n_video = first + max(args.frames, args.plain_frames) + 1
+    x = audio(rig, n_video * 0.04 + 0.1)
+    rows: list[tuple[str, str, str, str]] = []
+
+    # --- full-frame stGCF, streaming ------------------------------------------------------------------
+    t0 = time.perf_counter()
+    grid = MapGrid(cam, image_grid(cam.width, cam.height), depths, setup)
+    build = time.perf_counter() - t0
+    stream = GCCStream(setup)
+    st = StGCFStream(stream, grid)
+    ours_peaks = {}
+    stream.push(x[:, : 640 * first])
+    ours_peaks[first] = st.at_video_frame(first, rig.fps)  # the first window: 15 maps at once
+    per_frame = []
+    for fr in range(first + 1, first + 1 + args.frames):
+        t = time.perf_counter()
+        stream.push(x[:, 640 * (fr - 1): 640 * fr])
+        ours_peaks[fr] = st.at_video_frame(fr, rig.fps)
+        per_frame.append(time.perf_counter() - t)
+    ours_stgcf = median(per_frame)
+
+    plain_times, agree = [], 0
+    uv = image_grid(cam.width, cam.height).reshape(-1, 2).numpy()
+    frames_all = framing.frames(torch.from_numpy(x)).numpy().astype(np.float64)
+    history = list(plain_gcc_frames(frames_all[2 * first - 16: 2 * first - 2], pairs))
+    for fr in range(first + 1, first + 1 + args.plain_frames):
+        t = time.perf_counter()
+        history = history[2:] + list(plain_gcc_frames(frames_all[2 * fr - 3: 2 * fr - 1], pairs))
+        tt, kk, best = plain_stgcf_frame(history, cam, uv, depths.numpy(), mics, pairs)
+        plain_times.append(time.perf_counter() - t)
+        ours = ours_peaks[fr]
+        agree += tt == ours.t.tolist() and kk == ours.k.tolist() and np.allclose(uv[best], ours.peak_uv.numpy())
+    plain_stgcf_s = median(plain_times)
+    rows.append(("full-frame stGCF, one video frame (120x96 grid, 9 depths, 120 pairs, 15 frames), streaming",
+                 f"{plain_stgcf_s * 1e3:.0f} ms", f"{ours_stgcf * 1e3:.2f} ms ({1 / ours_stgcf:.0f} frames/s)",
+                 f"{plain_stgcf_s / ours_stgcf:.0f}x"))
+
+    # --- GCF kernels: one audio frame's full-frame maps -------------------------------------------------
+    g1 = stream.window(stream.count - 1, 1)
+    table = setup.lag_index(grid.points)
+    flat = (table + torch.arange(120) * setup.width).reshape(-1, 120)
+    rows_op = GCFOperator(table, setup.width, grid.mask, encoding="rows")
+    g_np, lag_np, mask_np = g1[0].numpy(), table.reshape(9, -1, 120).numpy(), grid.mask.reshape(9, -1).numpy()
+    kernels = {
+        "sparse matrix of lag changes (ours)": lambda: grid(g1),
+        "sparse matrix, one row per point": lambda: rows_op(g1),
+        "flat batched gather (torch)": lambda: g1.reshape(1, -1)[:, flat].mean(-1),
+        "fancy-index gather (numpy, reference)": lambda: g_np[np.arange(120), lag_np].mean(-1) * mask_np,
+    }
+    kernel_times = {name: timed(fn, 5 if "numpy" in name or "torch" in name else 30) for name, fn in kernels.items()}
+
+    # --- vgGCF, one tracker, one video frame ------------------------------------------------------------
+    window = stream.window(stream.count - 1, 15)
+    ours_vg = timed(lambda: vggcf(window, cam, setup, depths, FACE, SEARCH), 100)
+    face_uv, search_uv = box_grid(*FACE).reshape(-1, 2).numpy(), box_grid(*SEARCH).reshape(-1, 2).numpy()
+    plain_window = plain_gcc_frames(frames_all[stream.count - 15: stream.count], pairs)
+    plain_vg = timed(lambda: plain_vggcf(plain_window, cam, face_uv, search_uv, depths.numpy(), mics, pairs,
+                                         16000, 640), 5)
+    rows.append(("vgGCF, one tracker, one video frame (25x30 face, 120x120 search -> 3x40x40)",
+                 f"{plain_vg[0] * 1e3:.1f} ms", f"{ours_vg[0] * 1e3:.2f} ms", f"{plain_vg[0] / ours_vg[0]:.0f}x"))
+
+    # --- GCC-PHAT, 16 mics, one audio frame -------------------------------------------------------------
+    one = torch.from_numpy(frames_all[:1].astype(np.float32))
+    ours_gcc = timed(lambda: gcc_phat(one, setup.pairs, setup.max_lag), 300)
+    plain_gcc = timed(lambda: plain_gcc_frames(frames_all[:1], pairs), 20)
+    rows.append(("GCC-PHAT, 16 mics (120 pairs), one audio frame", f"{plain_gcc[0] * 1e3:.2f} ms",
+                 f"{ours_gcc[0] * 1e3:.3f} ms", f"{plain_gcc[0] / ours_gcc[0]:.0f}x"))
+
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; grid build (once per camera and depth "
+          f"set): {build:.2f} s; GCF look-ups per audio frame: {grid.operator.nnz:,} instead of "
+          f"{table.numel():,}")
+    print(f"plain and ours agree on (t, k, peak pixel) in {agree} of {args.plain_frames} video frames\n")
+    print("| measurement | plain numpy (reference style) | ours | ratio |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    print("\n| one audio frame's full-frame GCF (103,680 points x 120 pairs) | median | best |")
+    print("|---|---|---|")
+    for name, (med, best) in kernel_times.items():
+        print(f"| {name} | {med * 1e3:.2f} ms | {best * 1e3:.2f} ms |")
+    print(f"\nbest of runs: stGCF frame {min(per_frame) * 1e3:.2f} ms, vgGCF {ours_vg[1] * 1e3:.2f} ms, "
+          f"GCC-PHAT {ours_gcc[1] * 1e3:.3f} ms")
+
+
+if __name__ == "__main__":
+    main()
