@@ -145,16 +145,30 @@ class AcousticSetup:
     def lag_index(self, points: torch.Tensor, flat: bool = False) -> torch.Tensor:
         """GCC lag-axis indices (..., P) int64 of world points (..., 3) at this setup's lag rate; with
         `flat`, positions in one GCC frame flattened to (P width,): index + p width for pair p."""
-        if not torch.isfinite(points).all():
-            raise ValueError("points: contains NaN or infinite values (e.g. pixels the camera cannot image)")
+        points = _finite_or_centre(points, self.mic_positions)
         offset = torch.full((self.pairs.shape[0],), float(self.max_lag * self.upsample), dtype=torch.float64)
         if flat:
             offset += torch.arange(self.pairs.shape[0]) * self.width
         return rounded_path_differences(points.to(torch.float64), self.mic_positions, self.pairs,
                                         self.lag_rate / self.c, offset)
 
-    def mask(self, points: torch.Tensor) -> torch.Tensor | None:
-        return None if self.room is None else room_mask(points, self.room)
+    def mask(self, points: torch.Tensor) -> torch.Tensor:
+        """True for points (..., 3) that are finite and inside the room box (if the setup has one). Points
+        a camera cannot image (NaN from `Camera.depth_planes`, e.g. off-image corners of a search crop at
+        the image border) are masked: their GCF is 0, like points outside the room."""
+        finite = torch.isfinite(points).all(dim=-1)
+        if self.room is None:
+            return finite
+        return finite & room_mask(_finite_or_centre(points, self.mic_positions), self.room)
+
+
+def _finite_or_centre(points: torch.Tensor, mic_positions: torch.Tensor) -> torch.Tensor:
+    """`points` with non-finite ones replaced by the array centre (their lags are then finite; `mask`
+    excludes them from every map)."""
+    finite = torch.isfinite(points).all(dim=-1, keepdim=True)
+    if bool(finite.all()):
+        return points
+    return torch.where(finite, points, mic_positions.mean(0).to(points.dtype))
 
 
 # --- selection -----------------------------------------------------------------------------------------

@@ -21,6 +21,7 @@ import calib
 from .camera import Camera
 from .formats import av163, cav3d
 from .formats.errors import CalibrationFormatError
+from .maps import room_mask
 from .mics import MicArray
 
 
@@ -38,8 +39,7 @@ class Rig:
 
     def in_room(self, points: torch.Tensor) -> torch.Tensor:
         """True for points (..., 3) strictly inside the room box (the reference's mask)."""
-        lo, hi = (b.to(points.dtype) for b in self.room)
-        return ((points > lo) & (points < hi)).all(dim=-1)
+        return room_mask(points, self.room)
 
 
 def load_rig(name_or_path: str | Path) -> Rig:

@@ -129,7 +129,6 @@ class StreamingTracker:
             raise KeyError(f"camera_name: no camera {camera_name!r} in the rig; cameras: {', '.join(rig.cameras)}")
         self.model, self.config = model.eval(), config or TrackerConfig()
         self.camera = rig.cameras[camera_name]
-        self._map_camera = _MapCamera(self.camera, rig.room)
         self.depths = torch.as_tensor(np.asarray(depths, dtype=np.float64))
         setup = AcousticSetup.from_rig(rig)
         framing = Framing.from_seconds(setup.fs)
@@ -249,7 +248,7 @@ class StreamingTracker:
     def _vggcf(self, gcc: Tensor, face: Box | None, origin: Tensor) -> Any:
         size = self.model.config.crop_size
         search = (float(origin[0]), float(origin[1]), float(size), float(size))
-        return vggcf(gcc, self._map_camera, self.audio.setup, self.depths, face, search, self.selection, GRID_STEP)
+        return vggcf(gcc, self.camera, self.audio.setup, self.depths, face, search, self.selection, GRID_STEP)
 
     def _template_image(self, image: np.ndarray, centre: tuple[float, float], side: float) -> np.ndarray:
         """The template (T, T, 3) of a target of side `side` px at `centre`, with the model's context."""
@@ -270,20 +269,6 @@ class StreamingTracker:
 def _check_image(image: Any, shape: tuple[int, int, int]) -> None:
     if not isinstance(image, np.ndarray) or image.shape != shape:
         raise ValueError(f"image: expected an RGB frame of shape {shape}, got {getattr(image, 'shape', type(image))}")
-
-
-class _MapCamera:
-    """The camera as vgGCF sees it: pixels the lens cannot image (the off-image corners of a search crop at
-    the image's edge) go to a point outside the room box, so the room mask sets their maps to 0."""
-
-    def __init__(self, camera: Any, room: tuple[Tensor, Tensor]) -> None:
-        self.camera, self.outside = camera, room[1].to(torch.float64) + 1.0
-
-    def depth_planes(self, uv: Tensor, depths: Tensor) -> Tensor:
-        """`Camera.depth_planes` (D, ..., 3) world metres, non-finite points replaced."""
-        points = self.camera.depth_planes(uv, depths)
-        finite = torch.isfinite(points).all(-1, keepdim=True)
-        return points if bool(finite.all()) else torch.where(finite, points, self.outside.to(points.dtype))
 
 
 # --- the model in two stages ---------------------------------------------------------------------------

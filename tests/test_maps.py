@@ -251,3 +251,18 @@ def test_stream_rejects_a_grid_built_for_another_rate(rig, setup, coarse_grid):
         StGCFStream(GCCStream(up), coarse_grid)
     with pytest.raises(ValueError, match=r"m1: expected 1 \.\.\. 15"):
         StGCFStream(GCCStream(setup), coarse_grid, m1=16)
+
+
+def test_vggcf_search_box_beyond_the_lens_range_is_masked(rig, setup):
+    """A crop at the image corner reaches pixels no lens ray lands on: their maps are 0, not an error."""
+    cam = rig.cameras["cam1"]
+    corner = (cam.width - 60.0, cam.height - 60.0, 120.0, 120.0)  # half the crop is outside the image
+    points = cam.depth_planes(box_grid(*corner), av163_depths("seq24", "cam1"))
+    unimageable = ~torch.isfinite(points).all(-1)
+    assert unimageable.any()  # the premise: some crop pixels lie beyond the distortion's range
+    gcc = source_history(rig, setup, (cam.width - 30.0, cam.height - 30.0), 2.5)
+    maps = vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), None, corner)
+    assert torch.isfinite(maps.maps).all()
+    for i, k in enumerate(maps.k.tolist()):
+        assert (maps.maps[i][unimageable[k]] == 0).all()
+    assert not setup.mask(torch.full((2, 3), float("nan"))).any()
