@@ -58,13 +58,7 @@ def plot_rig(rig: Rig, depths: Mapping[str, Sequence[float]], path: str | Path, 
     ax3.set_zlabel("z (m)")
     ax3.set_title("3D view (z = 0 is the table plane)")
     ax3.set_box_aspect(np.ptp(np.array([ax3.get_xlim(), ax3.get_ylim(), ax3.get_zlim()]), axis=1))
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def plot_tracks(image: np.ndarray, tracks: Sequence, rig: Rig, cam: str, path: str | Path,
@@ -98,6 +92,10 @@ def plot_tracks(image: np.ndarray, tracks: Sequence, rig: Rig, cam: str, path: s
     ax_top.set_ylabel("y (m)")
     ax_top.set_title("top view: 3D estimates (world)")
     ax_top.legend(fontsize=7, loc="upper right")
+    return _save(fig, path, title)
+
+
+def _save(fig: plt.Figure, path: str | Path, title: str) -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -17,7 +17,8 @@ import torch
 from torch.utils.data import Subset
 
 import avgeom
-from stnet.data import AudioSource, GroundTruth, Sequence
+from stnet.data import GroundTruth, Sequence
+from stnet.data.media import ArrayAudio
 from stnet.model import STNet, get_preset, load_checkpoint
 from stnet.training import (
     DEFAULTS,
@@ -37,19 +38,6 @@ from stnet.training.got10k import PairSet
 
 TINY = get_preset("lite").replace(name="tiny", channels=(8, 8, 8, 8, 16), search_sizes=(144, 176))
 FAST = {"epochs": 2, "batch": 4}
-
-
-class ArrayAudio(AudioSource):
-    def __init__(self, x: np.ndarray, fs: int) -> None:
-        self.x, self.fs = x, fs
-        self.num_channels, self.num_samples = x.shape
-
-    def read(self, start: int, stop: int) -> np.ndarray:
-        out = np.zeros((self.num_channels, stop - start), np.float32)
-        a, b = max(0, start), min(self.num_samples, stop)
-        if a < b:
-            out[:, a - start:b - start] = self.x[:, a:b]
-        return out
 
 
 class BlobSequence(Sequence):
@@ -75,7 +63,7 @@ class BlobSequence(Sequence):
         dist = np.linalg.norm(p[:, None, :] - rig.mics.positions.numpy()[None], axis=-1)  # (F, M) metres
         frame_of = np.clip(np.searchsorted(self._times, np.arange(n) / rig.fs), 0, frames - 1)
         lag = np.rint(dist[frame_of] / 340.0 * rig.fs).astype(int)
-        self.audio = ArrayAudio(src[np.arange(n)[:, None] - lag + 1000].T.copy(), rig.fs)
+        self.audio = ArrayAudio(src[np.arange(n)[:, None] - lag + 1000].T, rig.fs)
 
     def frame_times(self, cam: str) -> np.ndarray:
         return self._times

@@ -47,21 +47,14 @@ class WavAudio(AudioSource):
         self.num_channels = sum(self._channels)
         self.num_samples = int(first.frames)
 
-    def read(self, start: int, stop: int) -> np.ndarray:
-        """Samples [start, stop) of every channel, (channels, stop - start) float32; zeros outside."""
-        start, stop = int(start), int(stop)
-        if stop < start:
-            raise ValueError(f"read: expected start <= stop, got {start}, {stop}")
-        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
-        lo, hi = max(start, 0), min(stop, self.num_samples)
-        if lo >= hi:
-            return out
+    def _read_inside(self, start: int, stop: int) -> np.ndarray:
+        out = np.empty((self.num_channels, stop - start), dtype=np.float32)
         row = 0
         for path, channels in zip(self.paths, self._channels):
-            data = sf.read(str(path), frames=hi - lo, start=lo, dtype="float32", always_2d=True)[0]
-            if data.shape[0] != hi - lo:
-                raise DataFormatError(path, f"truncated: read {data.shape[0]} of {hi - lo} samples at {lo}")
-            out[row:row + channels, lo - start:hi - start] = data.T
+            data = sf.read(str(path), frames=stop - start, start=start, dtype="float32", always_2d=True)[0]
+            if data.shape[0] != stop - start:
+                raise DataFormatError(path, f"truncated: read {data.shape[0]} of {stop - start} samples at {start}")
+            out[row:row + channels] = data.T
             row += channels
         return out
 
@@ -206,12 +199,5 @@ class ArrayAudio(AudioSource):
         self.samples, self.fs = x, int(fs)
         self.num_channels, self.num_samples = x.shape
 
-    def read(self, start: int, stop: int) -> np.ndarray:
-        start, stop = int(start), int(stop)
-        if stop < start:
-            raise ValueError(f"read: expected start <= stop, got {start}, {stop}")
-        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
-        lo, hi = max(start, 0), min(stop, self.num_samples)
-        if lo < hi:
-            out[:, lo - start:hi - start] = self.samples[:, lo:hi]
-        return out
+    def _read_inside(self, start: int, stop: int) -> np.ndarray:
+        return self.samples[:, start:stop]

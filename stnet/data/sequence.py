@@ -46,10 +46,21 @@ class AudioSource(ABC):
     num_channels: int
     num_samples: int
 
-    @abstractmethod
     def read(self, start: int, stop: int) -> np.ndarray:
         """Samples [start, stop) of every channel, (channels, stop - start) float32; zeros outside the
         recording (before 0 or after the end), so callers may ask for any window."""
+        start, stop = int(start), int(stop)
+        if stop < start:
+            raise ValueError(f"read: expected start <= stop, got {start}, {stop}")
+        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
+        lo, hi = max(start, 0), min(stop, self.num_samples)
+        if lo < hi:
+            out[:, lo - start:hi - start] = self._read_inside(lo, hi)
+        return out
+
+    @abstractmethod
+    def _read_inside(self, start: int, stop: int) -> np.ndarray:
+        """Samples [start, stop), 0 <= start < stop <= num_samples: (channels, stop - start) float32."""
 
 
 class Sequence(ABC):
