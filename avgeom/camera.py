@@ -31,7 +31,7 @@ from kornia.geometry.calibration import distort_points
 from ._convert import as_tensor, returns_input_kind
 
 UNDISTORT_MAX_STEPS = 12
-"""Most Newton steps of the undistortion; it stops earlier once a step moves no point by > 1e-14."""
+"""Most Newton steps of the undistortion; it stops earlier once no step exceeds the tolerance."""
 
 
 class Camera:
@@ -179,7 +179,7 @@ class Camera:
         _require_positive_depth(d)
         M_inv, b = self._camera_to_world(uv.dtype)
         directions = self._rays(uv) @ M_inv.T
-        return d.reshape((-1,) + (1,) * directions.ndim) * directions + b
+        return torch.addcmul(b, d.reshape((-1,) + (1,) * directions.ndim), directions)
 
     @returns_input_kind
     def is_visible(self, points: Any) -> torch.Tensor:
@@ -223,29 +223,32 @@ def undistort_normalized(
     """Invert the Brown-Conrady distortion on normalised coordinates (..., 2) by Newton's method.
 
     Starts from x = xd / radial(xd) (one radial fixed-point step) and solves distort(x) = xd with the
-    analytic 2x2 Jacobian; differentiable (autograd through the converged steps). `dist` = (k1, k2, p1,
-    p2, k3). AV16.3's cameras converge to ≤ 1e-11 px in 4 steps.
+    analytic 2x2 Jacobian until no step exceeds 1e-12 (float64; 1e-6 in float32, its rounding floor);
+    differentiable (autograd through the steps). `dist` = (k1, k2, p1, p2, k3). AV16.3's cameras
+    converge to ≤ 1e-11 px in 4 steps.
     """
     k1, k2, p1, p2, k3 = dist.unbind()
-    tol = 1e-14 if xd.dtype == torch.float64 else 1e-7
-    r2d = xd.square().sum(-1, keepdim=True)
-    x = xd / (1 + r2d * (k1 + r2d * (k2 + r2d * k3))).clamp(min=0.5)
+    tol = 1e-12 if xd.dtype == torch.float64 else 1e-6
+    u, v = xd[..., 0], xd[..., 1]
+    r2 = u * u + v * v
+    start = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))).clamp(min=0.5)
+    X, Y = u / start, v / start
     for _ in range(max_steps):
-        X, Y = x[..., 0], x[..., 1]
-        r2 = X * X + Y * Y
+        XX, YY, XY = X * X, Y * Y, X * Y
+        r2 = XX + YY
         radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
         g = 2 * k1 + r2 * (4 * k2 + 6 * k3 * r2)  # d(radial)/dx = g * x
-        fx = X * radial + 2 * p1 * X * Y + p2 * (r2 + 2 * X * X) - xd[..., 0]
-        fy = Y * radial + p1 * (r2 + 2 * Y * Y) + 2 * p2 * X * Y - xd[..., 1]
-        a = radial + g * X * X + 2 * p1 * Y + 6 * p2 * X  # Jacobian [[a, b], [b, d]]
-        d = radial + g * Y * Y + 6 * p1 * Y + 2 * p2 * X
-        b = g * X * Y + 2 * p1 * X + 2 * p2 * Y
-        det = a * d - b * b
-        step = torch.stack([(d * fx - b * fy) / det, (a * fy - b * fx) / det], dim=-1)
-        x = x - step
-        if not bool(step.abs().max() > tol):
+        fx = X * radial + 2 * p1 * XY + p2 * (r2 + 2 * XX) - u  # residual distort(x) - xd
+        fy = Y * radial + p1 * (r2 + 2 * YY) + 2 * p2 * XY - v
+        a = radial + g * XX + 2 * p1 * Y + 6 * p2 * X  # Jacobian [[a, b], [b, d]]
+        d = radial + g * YY + 6 * p1 * Y + 2 * p2 * X
+        b = g * XY + 2 * p1 * X + 2 * p2 * Y
+        inv_det = 1 / (a * d - b * b)
+        step_x, step_y = (d * fx - b * fy) * inv_det, (a * fy - b * fx) * inv_det
+        X, Y = X - step_x, Y - step_y
+        if not bool(torch.maximum(step_x.abs().max(), step_y.abs().max()) > tol):
             break
-    return x
+    return torch.stack([X, Y], dim=-1)
 
 
 def _checked_matrix(x: Any, name: str, shape: tuple[int, int], dtype: torch.dtype) -> torch.Tensor:
