@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import demo, track_cli
+from . import demo, evaluate, track_cli
 from .sim.cli import add_simulate_parser, run_simulate
 from .sim.pipeline import split_sequences
 from .training.cli import add_train_parser
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_simulate_parser(sub).set_defaults(run=run_simulate)
     add_train_parser(sub, resolve_split=split_sequences)
     track_cli.add_parser(sub)
+    evaluate.add_parser(sub, split_sequences)
     demo.add_parser(sub)
     return ap
 

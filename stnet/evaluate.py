@@ -1,0 +1,165 @@
+"""`stnet eval`: every method x sequence x camera, the paper's metrics, a table like the paper's.
+
+Ground truth per (sequence, camera): the 2D position is the face-box centre (the reference's 2D GT, D18) on
+frames where the person is visible; 3D is the mouth. Each method starts from each person's first
+ground-truth face box. Methods: `stnet` (the tracker), `vo` (visual branch alone), `ao` (full-image stGCF
+peak, one estimate per frame, shared by every person), `csrt` (OpenCV's CSRT). Sequences with one person
+go to the SOT table (2D MAE px, 3D MAE m), the others to the MOT table (MAE, MOTA, MOTP with the gate
+diag/15; MOTA by the standard CLEAR rule, and the paper's identity-fixed rule where one estimate exists
+per person).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .baselines import track_csrt, track_stgcf, track_visual
+from .data.sequence import Sequence
+from .metrics import clear_mot, image_gate, mae
+from .model import STNet
+from .tracker import default_depths, initial_boxes, track_sequence
+from .tracks import Track
+
+METHODS = ("stnet", "vo", "ao", "csrt")
+
+
+def ground_truth(sequence: Sequence, cam: str) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Persons with face boxes, 2D face-box centres (F, K, 2) NaN where not visible, 3D mouths (F, K, 3)."""
+    truth = {p: g for p, g in sorted(sequence.truth(cam).items()) if np.isfinite(g.face_box).all(1).any()}
+    persons = list(truth)
+    f = sequence.num_frames(cam)
+    gt2d, gt3d = np.full((f, len(persons), 2), np.nan), np.full((f, len(persons), 3), np.nan)
+    for k, p in enumerate(persons):
+        g = truth[p]
+        centre = g.face_box[:, :2] + g.face_box[:, 2:] / 2
+        gt2d[:, k] = np.where(g.visible[:, None], centre, np.nan)
+        gt3d[:, k] = np.where(g.visible[:, None], g.mouth3d, np.nan)
+    return persons, gt2d, gt3d
+
+
+def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str) -> list[Track]:
+    starts = initial_boxes(sequence, cam)
+    if method == "stnet":
+        return track_sequence(model, sequence, cam, progress=False)
+    if method == "ao":
+        return [track_stgcf(sequence, cam, default_depths(sequence, cam))]
+    tracks = []
+    for person, (first, box) in starts.items():
+        if method == "vo":
+            tracks.append(track_visual(model, sequence, cam, box, first, person))
+        elif method == "csrt":
+            frames = (sequence.frame(cam, i) for i in range(first, sequence.num_frames(cam)))
+            tracks.append(track_csrt(frames, sequence.frame_times(cam)[first:], box, person, first))
+        else:
+            raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    return tracks
+
+
+def estimates(tracks: list[Track], persons: list[str], frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(F, K, 2) and (F, K, 3) estimates per person; a track named after no person (audio-only) is
+    copied to every person."""
+    uv, xyz = np.full((frames, len(persons), 2), np.nan), np.full((frames, len(persons), 3), np.nan)
+    for tr in tracks:
+        cols = [persons.index(tr.speaker)] if tr.speaker in persons else range(len(persons))
+        for k in cols:
+            uv[tr.frames, k] = tr.uv
+            xyz[tr.frames, k] = tr.xyz
+    return uv, xyz
+
+
+def score(sequence: Sequence, cam: str, tracks: list[Track], method: str) -> dict:
+    persons, gt2d, gt3d = ground_truth(sequence, cam)
+    uv, xyz = estimates(tracks, persons, len(gt2d))
+    cam_ = sequence.rig.cameras[cam]
+    gate = image_gate(cam_.width, cam_.height)
+    row = {"sequence": sequence.name, "camera": cam, "method": method, "persons": len(persons),
+           "mae_px": mae(uv, gt2d), "mae_3d_m": mae(xyz, gt3d)}
+    # MOT: only frames with ground truth count; estimates on frames without it are not judged
+    one_per_target = method != "ao"
+    if one_per_target:
+        hyp = np.where(np.isfinite(gt2d), uv, np.nan)
+    else:  # one audio estimate per frame with any ground truth
+        hyp = np.where(np.isfinite(gt2d).all(-1).any(-1)[:, None, None], uv[:, :1], np.nan)
+    clear = clear_mot(gt2d, hyp, gate)
+    row.update({"mota": clear.mota, "motp_px": clear.motp, "fp": clear.fp, "fn": clear.fn, "ids": clear.ids})
+    row["mota_paper"] = clear_mot(gt2d, hyp, gate, rule="paper").mota if one_per_target else math.nan
+    return row
+
+
+def evaluate(sequences: list[Sequence], model: STNet, cameras: list[str] | None = None,
+             methods: tuple[str, ...] = METHODS, progress: bool = True) -> list[dict]:
+    jobs = [(s, c, m) for s in sequences for c in (cameras or s.cameras) for m in methods]
+    rows = []
+    for seq, cam, method in tqdm(jobs, desc="eval", unit="run", disable=not progress):
+        rows.append(score(seq, cam, run_method(method, model, seq, cam), method))
+    return rows
+
+
+def tables(rows: list[dict]) -> str:
+    """Markdown: SOT and MOT tables per sequence x camera, one column group per method, and averages."""
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    out = []
+    for kind, keep, metrics in (("SOT", lambda r: r["persons"] == 1, (("mae_px", "MAE px"), ("mae_3d_m", "3D m"))),
+                                ("MOT", lambda r: r["persons"] > 1,
+                                 (("mae_px", "MAE px"), ("mota", "MOTA"), ("motp_px", "MOTP px")))):
+        sel = [r for r in rows if keep(r)]
+        if not sel:
+            continue
+        keys = list(dict.fromkeys((r["sequence"], r["camera"]) for r in sel))
+        head = [f"{m} {label}" for m in methods for _, label in metrics]
+        out += [f"### {kind}", "", "| sequence | camera | " + " | ".join(head) + " |",
+                "|---|---|" + "---|" * len(head)]
+        cell: dict[tuple, dict] = {(r["sequence"], r["camera"], r["method"]): r for r in sel}
+        for s, c in keys:
+            vals = [_fmt(cell.get((s, c, m), {}).get(k)) for m in methods for k, _ in metrics]
+            out.append(f"| {s} | {c} | " + " | ".join(vals) + " |")
+        avg = [_fmt(_mean([cell[(s, c, m)][k] for s, c in keys if (s, c, m) in cell])) for m in methods
+               for k, _ in metrics]
+        out += ["| **average** | | " + " | ".join(avg) + " |", ""]
+    return "\n".join(out)
+
+
+def _mean(values: list[float]) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+def _fmt(v: float | None) -> str:
+    return "–" if v is None or not math.isfinite(v) else f"{v:.3f}" if abs(v) < 1 else f"{v:.2f}"
+
+
+def add_parser(sub: argparse._SubParsersAction, resolve_split: Callable[[str], list[Sequence]]) -> None:
+    p = sub.add_parser("eval", help="evaluate every method on a split (tables like the paper's)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--split", default="av16.3-sim:test", help="split name (default: av16.3-sim:test)")
+    p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
+    p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
+    p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
+    p.add_argument("--out", type=Path, required=True, help="output folder for results.md and results.json")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.set_defaults(run=lambda args: run(args, resolve_split))
+
+
+def run(args: argparse.Namespace, resolve_split: Callable[[str], list[Sequence]]) -> dict:
+    from .track_cli import load_model
+
+    methods = tuple(m for m in args.methods.split(",") if m)
+    unknown = set(methods) - set(METHODS)
+    if unknown:
+        raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
+    model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
+    rows = evaluate(resolve_split(args.split), model, args.cameras.split(",") if args.cameras else None, methods)
+    args.out.mkdir(parents=True, exist_ok=True)
+    md = f"# {args.split}\n\n" + tables(rows)
+    (args.out / "results.md").write_text(md + "\n")
+    (args.out / "results.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    if not args.json:
+        print(md)
+    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
