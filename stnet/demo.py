@@ -1,9 +1,6 @@
-"""`stnet demo`: the built-in AV16.3 rig, its full-image sampling grid back-projected at the paper's depth
-planes, and a picture of cameras, arrays and planes in the room.
-
-Until the tracker lands this is the most useful thing the toolkit does end to end on a fresh install:
-everything the acoustic maps stand on (calibration, 0-based pixels, lens distortion, depth planes, room
-mask), checked against the corpus's own ground truth by the test suite.
+"""`stnet demo`: a short two-speaker scene simulated on the real AV16.3 rig, both speakers tracked with
+the shipped weights, the paper's metrics for STNet and the baselines, and every output a user gets: the
+CSV/JSON tracks, a trajectory plot, an MP4 overlay, and a picture of the rig with its depth planes.
 """
 
 from __future__ import annotations
@@ -16,6 +13,11 @@ from pathlib import Path
 import avgeom
 from avgeom.maps import av163_depths
 
+from .data.av163 import read_av163_sequence
+from .evaluate import METHODS, run_method, score, tables
+from .sim import simulate
+from .track_cli import load_model, write_outputs
+from .tracker import track_sequence
 from .viz import plot_rig
 
 DEFAULT_OUT = "demo-output"
@@ -25,7 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the built-in demonstration on the AV16.3 rig",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT})")
-    p.add_argument("--sequence", default="seq24", help="whose depth lists to use (default: seq24)")
+    p.add_argument("--sequence", default="seq24", help="whose depth lists to draw (default: seq24)")
+    p.add_argument("--camera", default="cam1", help="camera to track on (default: cam1)")
+    p.add_argument("--duration", type=float, default=6.0, help="seconds of simulated scene (default: 6)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=run)
 
@@ -52,10 +56,26 @@ def run(args: argparse.Namespace) -> dict:
         }
     picture = plot_rig(rig, depths, out / "rig.png", title=f"AV16.3 rig, {args.sequence} depth planes")
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    summary["files"] = [str(picture), str(out / "summary.json")]
+    files = [picture, out / "summary.json"]
+    # a two-speaker scene, tracked with the shipped weights and scored like the paper
+    folder = simulate("mot-cross", 7, out / "scene", args.duration, cameras=[args.camera], workers=1,
+                      progress=False, overwrite=True)
+    sequence = read_av163_sequence(folder)
+    model = load_model(None)
+    tracks = track_sequence(model, sequence, args.camera, progress=False)
+    files += write_outputs(sequence, args.camera, tracks, out, video=True)
+    rows = [score(sequence, args.camera, tracks, "stnet")] + [
+        score(sequence, args.camera, run_method(m, model, sequence, args.camera), m) for m in METHODS if m != "stnet"]
+    table = tables(rows)
+    (out / "metrics.md").write_text(table + "\n")
+    (out / "metrics.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    summary.update(metrics=rows, scene=str(folder))
+    summary["files"] = [str(f) for f in [*files, out / "metrics.md", out / "metrics.json"]]
     summary["seconds"] = round(time.perf_counter() - t0, 2)
     if not args.json:
         _print_table(summary)
+        print(table)
+        print(f"wrote {len(summary['files'])} files to {out}/ in {summary['seconds']} s")
     return summary
 
 
@@ -66,7 +86,6 @@ def _print_table(summary: dict) -> None:
     for name, c in summary["cameras"].items():
         print(f"| {name} | {tuple(c['centre_m'])} | {c['depths_m'][0]:.2f} … {c['depths_m'][-1]:.2f} "
               f"({len(c['depths_m'])}) | {c['grid'][1]}x{c['grid'][0]} | {c['points_in_room_per_plane']} |")
-    print(f"wrote {', '.join(summary['files'])} in {summary['seconds']} s")
 
 
 __all__ = ["add_parser", "run"]

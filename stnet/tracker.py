@@ -307,10 +307,12 @@ def default_depths(sequence: Sequence, cam: str) -> Tensor:
 
 
 def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, Box]]:
-    """Each person's first ground-truth face box on `cam`: {person: (frame index, (x, y, w, h))}."""
+    """Each person's first ground-truth face box on `cam` on a frame where the person is visible:
+    {person: (frame index, (x, y, w, h))}."""
     boxes = {}
     for person, truth in sequence.truth(cam).items():
         valid = np.isfinite(truth.face_box).all(1) & (truth.face_box[:, 2] > 0) & (truth.face_box[:, 3] > 0)
+        valid &= truth.visible
         if valid.any():
             i = int(np.argmax(valid))
             boxes[person] = (i, tuple(float(b) for b in truth.face_box[i]))

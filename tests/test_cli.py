@@ -18,10 +18,14 @@ def test_help_lists_commands(capsys):
     assert "demo" in capsys.readouterr().out
 
 
-def test_demo_writes_picture_and_summary(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "out"), "--json"]) == 0
+def test_demo_tracks_two_speakers_and_writes_everything(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "out"), "--duration", "2", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert (tmp_path / "out" / "rig.png").stat().st_size > 10_000
+    for name in ("tracks.csv", "tracks.json", "trajectories.png", "overlay.mp4", "metrics.md", "metrics.json"):
+        assert (tmp_path / "out" / name).stat().st_size > 0, name
+    assert [r["method"] for r in summary["metrics"]] == ["stnet", "vo", "ao", "csrt"]
+    assert all(r["persons"] == 2 for r in summary["metrics"])
     saved = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert sorted(saved["cameras"]) == ["cam1", "cam2", "cam3"]
     for cam in summary["cameras"].values():
