@@ -39,5 +39,7 @@ def test_csrt_bad_boxes():
     frames, _ = moving_patch_video(2)
     with pytest.raises(ValueError, match="init_box"):
         track_csrt(frames, np.zeros(2), (10, 10, 0, 5))
-    with pytest.raises(ValueError, match="inside the 360x288 image"):
+    with pytest.raises(ValueError, match="does not overlap the 360x288 image"):
         track_csrt(frames, np.zeros(2), (-100, 10, 20, 20))
+    tr = track_csrt(frames, np.zeros(2), (357.3, 80.6, 14.0, 21.5))  # 2.7 px inside: shifted inward
+    assert np.isfinite(tr.uv).all()
