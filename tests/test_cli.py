@@ -65,5 +65,8 @@ def test_track_command_writes_every_output(tmp_path, rig, capsys):
 
 
 def test_track_command_errors(tmp_path, capsys):
-    assert main(["track", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert main(["track", str(tmp_path), "--weights", str(tmp_path / "none.safetensors"),
+                 "--out", str(tmp_path / "o")]) == 2
     assert "weights" in capsys.readouterr().err
+    assert main(["track", str(tmp_path), "--out", str(tmp_path / "o")]) == 2  # the shipped weights, no sequence
+    assert "missing" in capsys.readouterr().err
