@@ -8,7 +8,7 @@ from .camera import Camera
 from .framing import Framing
 from .gcc import gcc_phat
 from .gcf import GCFOperator, gcf, gcf_at, gcf_fractional
-from .grids import box_grid, image_grid
+from .grids import box_grid, image_grid, room_grid
 from .maps import AcousticSetup, GCCStream, MapGrid, Selection, StGCFStream, av163_depths, depth_list, stgcf, vggcf
 from .mics import MicArray, all_pairs
 from .rig import Rig, load_rig
@@ -38,6 +38,7 @@ __all__ = [
     "lag_table",
     "load_rig",
     "max_lag_samples",
+    "room_grid",
     "stgcf",
     "tdoa",
     "vggcf",

@@ -1,12 +1,13 @@
-"""Pixel sampling grids: the paper's 3 px grid over the image or over a box.
+"""Sampling grids: the paper's 3 px grid over the image or over a box, and a 3D grid over a room box.
 
-Grids have shape (ny, nx, 2): [row = y, col = x], (u, v) last, float64 pixels (0-based). Flatten with
-``grid.reshape(-1, 2)`` for a point list in row-major (y, then x) order.
+Pixel grids have shape (ny, nx, 2): [row = y, col = x], (u, v) last, float64 pixels (0-based). Flatten
+with ``grid.reshape(-1, 2)`` for a point list in row-major (y, then x) order.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 
@@ -34,3 +35,19 @@ def _grid(u0: float, v0: float, u1: float, v1: float, nx: int, ny: int) -> torch
     v = torch.linspace(v0, v1, ny, dtype=torch.float64)
     vv, uu = torch.meshgrid(v, u, indexing="ij")
     return torch.stack([uu, vv], dim=-1)
+
+
+def room_grid(lo: Any, hi: Any, step: float = 0.1) -> torch.Tensor:
+    """Cell centres of a `step`-metre lattice filling the box [lo, hi] (world metres, (3,) each):
+    (nx, ny, nz, 3) float64, [x, y, z] last, ceil(size / step) cells per axis centred in the box, so every
+    point is strictly inside it (the room mask keeps them all)."""
+    lo_t, hi_t = (torch.as_tensor(b, dtype=torch.float64).reshape(-1) for b in (lo, hi))
+    if lo_t.shape != (3,) or hi_t.shape != (3,) or not bool(torch.isfinite(lo_t).all() & torch.isfinite(hi_t).all()):
+        raise ValueError(f"room_grid: expected finite lo and hi of 3 coordinates each, got {lo!r}, {hi!r}")
+    if not (step > 0 and bool((hi_t > lo_t).all())):
+        raise ValueError(f"room_grid: expected hi > lo on every axis and step > 0, got {lo!r}, {hi!r}, {step!r}")
+    axes = []
+    for a, b in zip(lo_t.tolist(), hi_t.tolist()):
+        n = max(1, math.ceil((b - a) / step - 1e-9))  # (n - 1) step < b - a: a margin on both sides
+        axes.append(a + (b - a - (n - 1) * step) / 2 + step * torch.arange(n, dtype=torch.float64))
+    return torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1)

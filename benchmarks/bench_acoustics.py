@@ -29,6 +29,7 @@ from _reference import (
     plain_stgcf,
     plain_vggcf,
 )
+from _timing import run_times
 
 import avgeom
 from avgeom.framing import Framing
@@ -44,12 +45,7 @@ SEARCH = (142.0, 60.0, 120.0, 120.0)
 
 def timed(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
     """(median, best) seconds of `repeat` calls after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
+    times = run_times(fn, repeat)
     return median(times), min(times)
 
 

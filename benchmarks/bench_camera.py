@@ -6,24 +6,16 @@ points, each beside OpenCV on the same points. Prints a Markdown table (median o
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import torch
+from _timing import run_times
 
 import avgeom
 
 
 def median_ms(fn, repeat: int = 50, warmup: int = 5) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return 1e3 * float(np.median(run_times(fn, repeat, warmup)))
 
 
 def main() -> None:

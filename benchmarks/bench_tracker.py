@@ -14,10 +14,10 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections.abc import Callable
 
 import numpy as np
 import torch
+from _timing import run_times
 
 import avgeom
 from avgeom.maps import av163_depths, vggcf
@@ -37,15 +37,6 @@ def _frames(n: int, rng: np.random.Generator) -> list[np.ndarray]:
         image[140: 170, 220 - k % 30: 250 - k % 30] = (60, 240, 60)
         out.append(image)
     return out
-
-
-def _timed(fn: Callable[[], object], runs: int) -> list[float]:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return times
 
 
 def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: str) -> dict[str, float]:
@@ -72,13 +63,13 @@ def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: s
     # the two costly parts alone, on the last frame's inputs
     gcc = tracker._gcc_window(t)[0]
     search = (120.0, 80.0, 120.0, 120.0)
-    vg = _timed(lambda: [vggcf(gcc, tracker.camera, tracker.audio.setup, depths, (150, 110, 35, 35), search,
+    vg = run_times(lambda: [vggcf(gcc, tracker.camera, tracker.audio.setup, depths, (150, 110, 35, 35), search,
                                tracker.selection, GRID_STEP) for _ in range(speakers)], frames)
     crops = torch.rand(speakers, 3, 120, 120) * 255
     gcf = torch.rand(speakers, 3, 40, 40) * 0.3
     with model.inference():
         z = torch.cat([tracker.speakers[s].template for s in tracker.speakers])
-        net = _timed(lambda: model.fuse(model.observe(TemplateFeatures(z), crops)[0], gcf), frames)
+        net = run_times(lambda: model.fuse(model.observe(TemplateFeatures(z), crops)[0], gcf), frames)
     median = statistics.median(per_frame)
     return {"median_ms": 1e3 * median, "min_ms": 1e3 * min(per_frame), "fps": 1 / median,
             "vggcf_ms": 1e3 * statistics.median(vg), "model_ms": 1e3 * statistics.median(net)}

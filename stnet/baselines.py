@@ -3,19 +3,21 @@
 - `track_csrt`: OpenCV's CSRT correlation-filter tracker (opencv-contrib), initialised on the same face
   box as STNet; the estimate is the box centre.
 - `track_stgcf`: audio only, the full-image stGCF peak (the paper's AO).
+- `track_gcf3d`: audio only, the peak of the plain GCF on a 3D lattice over the room, projected into the
+  camera (the paper's "GCF" row of its sound-source-localisation table).
 - `track_visual`: the STNet visual branch alone with a fixed template (the paper's VO).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import cv2
 import numpy as np
 import torch
 
-from avgeom import AcousticSetup, GCCStream, MapGrid, StGCFStream, image_grid
+from avgeom import AcousticSetup, GCCStream, GCFOperator, MapGrid, StGCFStream, image_grid, room_grid
 
 from .crops import search_crop, template
 from .data.sequence import Sequence
@@ -68,6 +70,22 @@ def _clipped_box(box: tuple[float, float, float, float], width: int, height: int
     return min(x0, width - bw), min(y0, height - bh), bw, bh
 
 
+def _newest_audio_frames(sequence: Sequence, cam: str, stream: GCCStream, history: int) -> Iterator[int | None]:
+    """Per video frame of `cam`, push the audio up to its time into `stream` and yield the newest complete
+    audio frame ending there, or None where the recording has no `history` audio frames ending there."""
+    framing, fed = stream.framing, 0
+    for t in sequence.frame_times(cam):
+        newest = framing.audio_frame(t, 1.0)  # t seconds = frame t at 1 frame/s
+        need = newest * framing.hop + framing.length  # samples that complete audio frame `newest`
+        if newest < history - 1 or need > sequence.audio.num_samples:
+            yield None
+            continue
+        if need > fed:
+            stream.push(sequence.audio.read(fed, need))
+            fed = need
+        yield newest
+
+
 def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio") -> Track:
     """Audio-only (the paper's AO / stGCF): per video frame, the peak pixel of the full-image stGCF
     (120 x 96 grid at `depths`, the 15 audio frames ending at the frame's time); 3D = that pixel at the
@@ -77,18 +95,12 @@ def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio
     setup = AcousticSetup.from_rig(rig)
     stream = GCCStream(setup)
     full = StGCFStream(stream, MapGrid(camera, image_grid(camera.width, camera.height), depths, setup))
-    framing = stream.framing
     times = sequence.frame_times(cam)
-    uv, xyz, states, fed = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), [], 0
-    for i, t in enumerate(times):
-        newest = framing.audio_frame(t, 1.0)  # t seconds = frame t at 1 frame/s
-        need = newest * framing.hop + framing.length  # samples that complete audio frame `newest`
-        if newest < full.m1 - 1 or need > sequence.audio.num_samples:
+    uv, xyz, states = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), []
+    for i, newest in enumerate(_newest_audio_frames(sequence, cam, stream, full.m1)):
+        if newest is None:
             states.append("no-audio")
             continue
-        if need > fed:
-            stream.push(sequence.audio.read(fed, need))
-            fed = need
         res = full.at_audio_frame(newest)
         uv[i] = res.peak_uv.numpy()
         xyz[i] = camera.backproject(res.peak_uv, torch.tensor(res.depth, dtype=torch.float64)).numpy()
@@ -96,16 +108,42 @@ def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio
     return Track(speaker, np.arange(len(times)), times, uv, xyz, state=states)
 
 
+def track_gcf3d(sequence: Sequence, cam: str, step: float = 0.1, speaker: str = "audio") -> Track:
+    """Audio-only, plain GCF in 3D (the paper's "GCF" localisation row): per video frame, the GCF of the
+    newest 40 ms audio frame (no temporal window, no depth planes) on a `step`-metre lattice filling the
+    rig's room box; xyz = its peak, uv = the peak projected into `cam`. A peak the camera cannot image
+    (behind it or beyond its lens model) has uv NaN, state "not-imaged"; no audio yet: "no-audio"."""
+    rig = sequence.rig
+    camera = rig.cameras[cam]
+    setup = AcousticSetup.from_rig(rig)
+    stream = GCCStream(setup, history=1)
+    points = room_grid(*rig.room, step)
+    field = GCFOperator(setup.lag_index(points), setup.width, setup.mask(points))
+    times = sequence.frame_times(cam)
+    uv, xyz, states = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), []
+    for i, newest in enumerate(_newest_audio_frames(sequence, cam, stream, 1)):
+        if newest is None:
+            states.append("no-audio")
+            continue
+        values = field(stream.frames(torch.tensor([newest])), torch.float64)[0]
+        peak = points.reshape(-1, 3)[int(values.argmax())]
+        xyz[i] = peak.numpy()
+        uv[i] = camera.project(peak).numpy()
+        states.append("track" if np.isfinite(uv[i]).all() else "not-imaged")
+    return Track(speaker, np.arange(len(times)), times, uv, xyz, state=states)
+
+
 def track_visual(model: STNet, sequence: Sequence, cam: str, init_box: tuple[float, float, float, float],
                  first_frame: int = 0, speaker: str = "person1") -> Track:
     """Visual-only (the paper's VO): the STNet visual branch alone with the fixed initial template; each
     frame's estimate is the observation O_t in the search crop around the last estimate (kept where
-    max F^v < θv, state "no-face")."""
+    max F^v < θv, state "no-face"), clamped to the image (state "clamped"), as the tracker's is."""
     c = model.config
     x, y, w, h = init_box
     side = max(w, h) * c.template_context
     centre = (x + w / 2, y + h / 2)
     first = sequence.frame(cam, first_frame)
+    height, width = first.shape[:2]
     tmpl = template(first, (centre[0] - side / 2, centre[1] - side / 2, side, side), c.template_size)
     times = sequence.frame_times(cam)[first_frame:]
     uv, states = [centre], ["init"]
@@ -115,8 +153,12 @@ def track_visual(model: STNet, sequence: Sequence, cam: str, init_box: tuple[flo
             crop, (ox, oy) = search_crop(sequence.frame(cam, i), centre, c.crop_size)
             _, obs = model.observe(z, torch.from_numpy(crop[None]).permute(0, 3, 1, 2).float())
             found = obs.at(0)
+            state = "track" if found is not None else "no-face"
             if found is not None:
-                centre = (ox + found.center[0], oy + found.center[1])
+                u, v = ox + found.center[0], oy + found.center[1]
+                centre = (min(max(u, 0.0), width - 1.0), min(max(v, 0.0), height - 1.0))
+                if centre != (u, v):
+                    state = "clamped"
             uv.append(centre)
-            states.append("track" if found is not None else "no-face")
+            states.append(state)
     return Track(speaker, np.arange(first_frame, first_frame + len(times)), times, np.array(uv), state=states)

@@ -3,10 +3,11 @@
 Ground truth per (sequence, camera): the 2D position is the face-box centre (the reference's 2D GT, D18) on
 frames where the person is visible; 3D is the mouth. Each method starts from each person's first
 ground-truth face box. Methods: `stnet` (the tracker), `vo` (visual branch alone), `ao` (full-image stGCF
-peak, one estimate per frame, shared by every person), `csrt` (OpenCV's CSRT). Sequences with one person
-go to the SOT table (2D MAE px, 3D MAE m), the others to the MOT table (MAE, MOTA, MOTP with the gate
-diag/15; MOTA by the standard CLEAR rule, and the paper's identity-fixed rule where one estimate exists
-per person).
+peak, one estimate per frame, shared by every person), `gcf` (plain GCF peak on a 10 cm lattice over the
+room, projected into the camera; also shared), `csrt` (OpenCV's CSRT). Sequences with one person go to
+the SOT table (2D MAE px, 3D MAE m, ACC: the share of frames whose error is at most half the face-box
+diagonal), the others to the MOT table (MAE, MOTA, MOTP with the gate diag/15; MOTA by the standard
+CLEAR rule, and in the JSON also by the paper's identity-fixed rule where one estimate exists per person).
 """
 
 from __future__ import annotations
@@ -16,32 +17,46 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
 
-from .baselines import track_csrt, track_stgcf, track_visual
+from .baselines import track_csrt, track_gcf3d, track_stgcf, track_visual
 from .data.sequence import Sequence
-from .metrics import clear_mot, image_gate, mae
+from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
 from .tracker import default_depths, initial_boxes, track_sequence
 from .tracks import Track
 
-METHODS = ("stnet", "vo", "ao", "csrt")
+METHODS = ("stnet", "vo", "ao", "gcf", "csrt")
+AUDIO_ONLY = ("ao", "gcf")  # one estimate per frame, not per person
 
 
-def ground_truth(sequence: Sequence, cam: str) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Persons with face boxes, 2D face-box centres (F, K, 2) NaN where not visible, 3D mouths (F, K, 3)."""
+class Truth(NamedTuple):
+    """Ground truth of one (sequence, camera): persons with face boxes, 2D face-box centres (F, K, 2) px and
+    face-box diagonals (F, K) px, 3D mouths (F, K, 3) m; NaN where the person is not visible."""
+
+    persons: list[str]
+    uv: np.ndarray
+    diagonal: np.ndarray
+    xyz: np.ndarray
+
+
+def ground_truth(sequence: Sequence, cam: str) -> Truth:
+    """The `Truth` of `cam`: every person with a face box on some frame."""
     truth = {p: g for p, g in sorted(sequence.truth(cam).items()) if np.isfinite(g.face_box).all(1).any()}
     persons = list(truth)
     f = sequence.num_frames(cam)
     gt2d, gt3d = np.full((f, len(persons), 2), np.nan), np.full((f, len(persons), 3), np.nan)
+    diagonal = np.full((f, len(persons)), np.nan)
     for k, p in enumerate(persons):
         g = truth[p]
         centre = g.face_box[:, :2] + g.face_box[:, 2:] / 2
         gt2d[:, k] = np.where(g.visible[:, None], centre, np.nan)
         gt3d[:, k] = np.where(g.visible[:, None], g.mouth3d, np.nan)
-    return persons, gt2d, gt3d
+        diagonal[:, k] = np.where(g.visible, np.hypot(g.face_box[:, 2], g.face_box[:, 3]), np.nan)
+    return Truth(persons, gt2d, diagonal, gt3d)
 
 
 def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str) -> list[Track]:
@@ -50,6 +65,8 @@ def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str) -
         return track_sequence(model, sequence, cam, progress=False)
     if method == "ao":
         return [track_stgcf(sequence, cam, default_depths(sequence, cam))]
+    if method == "gcf":
+        return [track_gcf3d(sequence, cam)]
     tracks = []
     for person, (first, box) in starts.items():
         if method == "vo":
@@ -75,14 +92,14 @@ def estimates(tracks: list[Track], persons: list[str], frames: int) -> tuple[np.
 
 
 def score(sequence: Sequence, cam: str, tracks: list[Track], method: str) -> dict:
-    persons, gt2d, gt3d = ground_truth(sequence, cam)
+    persons, gt2d, diagonal, gt3d = ground_truth(sequence, cam)
     uv, xyz = estimates(tracks, persons, len(gt2d))
     cam_ = sequence.rig.cameras[cam]
     gate = image_gate(cam_.width, cam_.height)
     row = {"sequence": sequence.name, "camera": cam, "method": method, "persons": len(persons),
-           "mae_px": mae(uv, gt2d), "mae_3d_m": mae(xyz, gt3d)}
+           "mae_px": mae(uv, gt2d), "mae_3d_m": mae(xyz, gt3d), "acc": acc(uv, gt2d, diagonal)}
     # MOT: only frames with ground truth count; estimates on frames without it are not judged
-    one_per_target = method != "ao"
+    one_per_target = method not in AUDIO_ONLY
     if one_per_target:
         hyp = np.where(np.isfinite(gt2d), uv, np.nan)
     else:  # one audio estimate per frame with any ground truth
@@ -106,7 +123,8 @@ def tables(rows: list[dict]) -> str:
     """Markdown: SOT and MOT tables per sequence x camera, one column group per method, and averages."""
     methods = list(dict.fromkeys(r["method"] for r in rows))
     out = []
-    for kind, keep, metrics in (("SOT", lambda r: r["persons"] == 1, (("mae_px", "MAE px"), ("mae_3d_m", "3D m"))),
+    sot = (("mae_px", "MAE px"), ("mae_3d_m", "3D m"), ("acc", "ACC %"))
+    for kind, keep, metrics in (("SOT", lambda r: r["persons"] == 1, sot),
                                 ("MOT", lambda r: r["persons"] > 1,
                                  (("mae_px", "MAE px"), ("mota", "MOTA"), ("motp_px", "MOTP px")))):
         sel = [r for r in rows if keep(r)]

@@ -20,7 +20,7 @@ from .data.av163 import read_av163_sequence
 from .data.cav3d import read_cav3d_sequence
 from .data.sequence import Sequence
 from .model import STNet, load_checkpoint
-from .tracker import TrackerConfig, track_sequence
+from .tracker import TrackerConfig, read_frame, track_sequence
 from .tracks import Track, write_csv, write_json
 from .viz import plot_tracks
 
@@ -104,16 +104,19 @@ def write_outputs(sequence: Sequence, cam: str, tracks: list[Track], out: Path, 
     meta = {"sequence": sequence.name, "camera": cam}
     files = [write_csv(tracks, out / "tracks.csv"), write_json(tracks, out / "tracks.json", **meta)]
     truth = {p: g.mouth2d for p, g in sequence.truth(cam).items()}
-    first = sequence.frame(cam, int(min(t.frames[0] for t in tracks)))
-    files.append(plot_tracks(first, tracks, sequence.rig, cam, out / "trajectories.png", truth,
-                             title=f"{sequence.name} {cam}"))
+    start = int(min(t.frames[0] for t in tracks))
+    shown = next((img for img in _frames(sequence, cam, range(start, sequence.num_frames(cam))) if img is not None),
+                 None)  # the first readable frame from the tracks' start
+    files.append(plot_tracks(_grey(sequence, cam) if shown is None else shown, tracks, sequence.rig, cam,
+                             out / "trajectories.png", truth, title=f"{sequence.name} {cam}"))
     if video:
         files.append(write_overlay(sequence, cam, tracks, out / "overlay.mp4"))
     return files
 
 
 def write_overlay(sequence: Sequence, cam: str, tracks: list[Track], path: Path) -> Path:
-    """MP4 (mp4v) of the camera's frames with each speaker's estimate and quality drawn on."""
+    """MP4 (mp4v) of the camera's frames with each speaker's estimate and quality drawn on; a frame that
+    cannot be read shows the previous one (grey before the first)."""
     camera = sequence.rig.cameras[cam]
     fps = float(sequence.rig.fps)
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (camera.width, camera.height))
@@ -121,9 +124,11 @@ def write_overlay(sequence: Sequence, cam: str, tracks: list[Track], path: Path)
         raise RuntimeError(f"{path}: OpenCV cannot write MP4 (mp4v) here")
     colours = [(0, 0, 255), (0, 200, 0), (255, 0, 0), (0, 200, 200)]
     by_frame = [{int(f): i for i, f in enumerate(t.frames)} for t in tracks]
+    shown = _grey(sequence, cam)
     try:
-        for frame in range(sequence.num_frames(cam)):
-            img = cv2.cvtColor(sequence.frame(cam, frame), cv2.COLOR_RGB2BGR)
+        for frame, image in enumerate(_frames(sequence, cam, range(sequence.num_frames(cam)))):
+            shown = shown if image is None else image  # an unreadable frame shows the previous one
+            img = cv2.cvtColor(shown, cv2.COLOR_RGB2BGR)
             for k, (tr, rows) in enumerate(zip(tracks, by_frame)):
                 i = rows.get(frame)
                 if i is None or not np.isfinite(tr.uv[i]).all():
@@ -136,3 +141,14 @@ def write_overlay(sequence: Sequence, cam: str, tracks: list[Track], path: Path)
     finally:
         writer.release()
     return path
+
+
+def _frames(sequence: Sequence, cam: str, indices: range):
+    """The frames `indices` of `cam` (RGB uint8), None for those that cannot be read."""
+    camera = sequence.rig.cameras[cam]
+    return (read_frame(sequence, cam, i, (camera.height, camera.width, 3)) for i in indices)
+
+
+def _grey(sequence: Sequence, cam: str) -> np.ndarray:
+    camera = sequence.rig.cameras[cam]
+    return np.full((camera.height, camera.width, 3), 128, np.uint8)

@@ -337,7 +337,7 @@ def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mappi
     for i, t in enumerate(tqdm(times, desc=f"{sequence.name} {cam}", unit="frame", disable=not progress)):
         end = min(sequence.audio.num_samples, math.floor(t * tracker.audio.setup.fs + 1e-6))
         fed = _feed_audio(tracker, sequence.audio, fed, end)
-        image = _read_frame(sequence, cam, i, tracker.image_shape)
+        image = read_frame(sequence, cam, i, tracker.image_shape)
         shown = image if image is not None else tracker.last_image
         for s, (first, box) in starts.items():
             if s not in tracker.speakers and first <= i and shown is not None:
@@ -355,7 +355,7 @@ def _feed_audio(tracker: StreamingTracker, audio: AudioSource, start: int, stop:
     return max(start, stop)
 
 
-def _read_frame(sequence: Sequence, cam: str, index: int, shape: tuple[int, int, int]) -> np.ndarray | None:
+def read_frame(sequence: Sequence, cam: str, index: int, shape: tuple[int, int, int]) -> np.ndarray | None:
     """Frame `index`, or None if it cannot be read or has the wrong shape (a missing or corrupt frame)."""
     try:
         image = sequence.frame(cam, index)

@@ -1,11 +1,16 @@
-"""Baselines: CSRT follows a moving textured patch; boxes partly outside the image; bad boxes."""
+"""Baselines: CSRT follows a moving textured patch, boxes partly outside the image, bad boxes; the plain
+3D GCF peak equals a point-by-point loop and finds a free-field source."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+from _reference import plain_lag_index, plain_maps
+from _scenes import CAM, BlobSequence
 
-from stnet.baselines import track_csrt
+from avgeom import AcousticSetup, GCCStream, room_grid
+from stnet.baselines import track_csrt, track_gcf3d
 
 
 def moving_patch_video(n: int = 30, start=(60.0, 80.0), velocity=(3.0, 1.5)):
@@ -43,3 +48,23 @@ def test_csrt_bad_boxes():
         track_csrt(frames, np.zeros(2), (-100, 10, 20, 20))
     tr = track_csrt(frames, np.zeros(2), (357.3, 80.6, 14.0, 21.5))  # 2.7 px inside: shifted inward
     assert np.isfinite(tr.uv).all()
+
+
+def test_gcf3d_peak_is_the_plain_loops_and_finds_the_source(rig):
+    seq = BlobSequence(rig, frames=8, offset=0.4)
+    track = track_gcf3d(seq, CAM, step=0.1)
+    assert track.state[-1] == "track" and np.isfinite(track.xyz).all()
+    # oracle: the same audio frame's GCC read point by point over the same lattice
+    setup = AcousticSetup.from_rig(rig)
+    framing = GCCStream(setup).framing
+    newest = framing.audio_frame(seq.times[-1], 1.0)
+    samples = seq.audio.read(newest * framing.hop, newest * framing.hop + framing.length)
+    gcc = setup.gcc(framing.frames(torch.as_tensor(samples))).numpy()[-1]
+    points = room_grid(*rig.room, 0.1).numpy().reshape(-1, 3)
+    lags = plain_lag_index(points, setup.mic_positions.numpy(), setup.pairs.numpy(), setup.fs, setup.max_lag)
+    values = plain_maps(gcc, lags[None], np.ones((1, len(points)), bool))[0]
+    np.testing.assert_allclose(track.xyz[-1], points[values.argmax()])
+    np.testing.assert_allclose(track.uv[-1], rig.cameras[CAM].project(track.xyz[-1]))
+    # the noise source sits at the first blob, 2.5 m deep: the 3D peak is near it
+    source = rig.cameras[CAM].backproject(seq.centres[0, 0], np.float64(2.5))
+    assert np.linalg.norm(track.xyz[-1] - source) < 0.3

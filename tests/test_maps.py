@@ -7,9 +7,11 @@ import pytest
 import torch
 from _reference import plain_lag_index, plain_mask, plain_stgcf, plain_vggcf
 from _signals import source_frames
+from hypothesis import given
+from hypothesis import strategies as st
 
 from avgeom.framing import Framing
-from avgeom.grids import box_grid, image_grid
+from avgeom.grids import box_grid, image_grid, room_grid
 from avgeom.maps import (
     AcousticSetup,
     GCCStream,
@@ -52,6 +54,29 @@ def test_depth_lists():
     assert av163_depths("seq01", "cam3")[0] == 2.3 and depth_list(2.0, 0.5, 3).tolist() == [2.0, 2.5, 3.0]
     with pytest.raises(ValueError, match="no depth list for 'seq99', 'cam1'"):
         av163_depths("seq99", "cam1")
+
+
+@given(lo=st.lists(st.floats(-5, 5), min_size=3, max_size=3), size=st.lists(st.floats(0.05, 4), min_size=3, max_size=3),
+       step=st.floats(0.03, 1.0))
+def test_room_grid_fills_the_box_strictly_inside(lo, size, step):
+    lo_, hi_ = np.array(lo), np.array(lo) + np.array(size)
+    g = room_grid(lo_, hi_, step).numpy()
+    assert g.ndim == 4 and g.shape[-1] == 3
+    assert room_mask(g, (lo_, hi_)).all()
+    for axis in range(3):
+        line = np.moveaxis(g[..., axis], axis, 0).reshape(g.shape[axis], -1)[:, 0]
+        np.testing.assert_allclose(np.diff(line), step, rtol=1e-9)  # a `step` lattice ...
+        np.testing.assert_allclose(line[0] - lo_[axis], hi_[axis] - line[-1], atol=1e-9)  # ... centred
+        assert line[0] - lo_[axis] <= step / 2 + 1e-9  # ... that leaves no gap wider than a cell
+
+
+def test_room_grid_bad_boxes():
+    with pytest.raises(ValueError, match="hi > lo"):
+        room_grid((0, 0, 0), (1, 0, 1))
+    with pytest.raises(ValueError, match="3 coordinates"):
+        room_grid((0, 0), (1, 1))
+    with pytest.raises(ValueError, match="step > 0"):
+        room_grid((0, 0, 0), (1, 1, 1), 0)
 
 
 def test_room_mask_is_strict():

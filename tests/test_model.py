@@ -105,7 +105,8 @@ def test_gcfnet_parameter_counts() -> None:
 
 def test_lite_preset_sizes(lite: STNet) -> None:
     assert lite.config.layernorm == "token"
-    assert count(lite) == 156_000
+    assert count(lite) == 152_040  # soft-argmax head: 64 x 64 + 64 x 1 weights and 100 x 2 cells
+    assert count(STNet(lite.config.replace(position_head="regress"))) == 156_000
     assert lite.feature_size == 10
 
 
@@ -185,6 +186,31 @@ def test_config_validation_and_json_round_trip() -> None:
         STNet(config.replace(search_sizes=(100, 176)))
 
 
+def test_configurations_written_before_a_field_existed_load_as_they_were() -> None:
+    stored = get_preset("lite").to_dict()
+    del stored["position_head"]  # checkpoints before the soft-argmax head
+    config = type(get_preset("lite")).from_dict(stored)
+    assert config.position_head == "regress"
+    assert type(STNet(config).position_head).__name__ == "PositionHead"
+
+
+def test_soft_argmax_head_is_an_expectation_over_the_token_cells(lite: STNet) -> None:
+    head = lite.position_head
+    n = lite.feature_size
+    cells = head.cells.detach()
+    assert cells.shape == (n * n, 2)
+    # initial cells: a row-major grid of the visual map's cell centres, increasing in u along a row
+    assert (cells[1:n, 0] > cells[: n - 1, 0]).all() and torch.equal(cells[:n, 1], cells[0, 1].expand(n))
+    torch.testing.assert_close(cells[n, 1] - cells[0, 1], cells[1, 0] - cells[0, 0])
+    tokens = torch.randn(4, n * n, lite.config.width, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        weights = head.score(tokens).squeeze(-1).softmax(-1)
+        torch.testing.assert_close(head(tokens), weights @ cells)
+        lo, hi = cells.min(0).values, cells.max(0).values
+        out = head(tokens)
+        assert ((out >= lo) & (out <= hi)).all()  # a convex combination of the cells
+
+
 # ---------------------------------------------------------------- gradients, determinism
 
 
@@ -195,6 +221,7 @@ VARIANTS = {
     "pe-qk": {"pe_in": "qk"},
     "no-ln-after-sum": {"ln_after_sum": False},
     "no-audio-head": {"audio_head": "none"},
+    "regression-head": {"position_head": "regress"},
 }
 
 
@@ -425,8 +452,13 @@ def test_checkpoint_wrong_preset(lite: STNet, tmp_path) -> None:
         load_checkpoint(path, overrides={"channels": (16, 32, 48, 48, 32)})
     with pytest.raises(CheckpointError, match="bad configuration"):
         load_checkpoint(path, overrides={"colour": "red"})
-    overridden = load_checkpoint(path, overrides={"audio_size": 200})  # per-token LN: any map size
+    # per-token LayerNorms and the regression head: the weights fit any map size
+    regress = save_checkpoint(STNet(lite.config.replace(position_head="regress")), tmp_path / "regress.safetensors")
+    overridden = load_checkpoint(regress, overrides={"audio_size": 200})
     assert overridden.feature_size != lite.feature_size
+    # the soft-argmax head learns one coordinate per token: its checkpoints keep their map size
+    with pytest.raises(CheckpointError, match=r"shapes differ: position_head\.cells \(100, 2\) in the file"):
+        load_checkpoint(path, overrides={"audio_size": 200})
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip", "garbage", "foreign"])

@@ -121,7 +121,10 @@ def load_weights(model: STNet | GCFNet, path: str | os.PathLike[str]) -> None:
     if header["model"] != type(model).__name__:
         raise CheckpointError(f"{path}: holds a {header['model']}, the model is a {type(model).__name__}")
     mine = model.config.to_dict()
-    theirs = header["config"]
+    try:  # fills in fields added since the file was written
+        theirs = STNetConfig.from_dict(header["config"]).to_dict()
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: bad configuration ({e})") from None
     if header["preset"] != model.config.name or theirs != mine:
         fields = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
         diff = "; ".join(f"{k}: {theirs.get(k)!r} in the file, {mine.get(k)!r} in the model" for k in fields)

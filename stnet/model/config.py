@@ -15,7 +15,12 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "gcf_head": ("mlp3", "fc"),
     "pe_in": ("qkv", "qk"),
     "layernorm": ("whole", "token"),
+    "position_head": ("regress", "softargmax"),
 }
+
+_ADDED: dict[str, Any] = {"position_head": "regress"}
+"""Fields added after checkpoints were first written, with the value that reproduces those checkpoints:
+`from_dict` fills them in when a stored configuration lacks them."""
 
 
 @dataclass(frozen=True)
@@ -42,7 +47,9 @@ class STNetConfig:
     added to the features (so it enters queries, keys and values), qk = to queries and keys only;
     ``layernorm`` (D8) whole = each LayerNorm normalises a sample's whole feature block, with an
     elementwise affine of that shape, token = each token's d channels; ``ln_after_sum`` (D9) a
-    LayerNorm on the sum of the two attention outputs. ``theta_v`` (D1): the visual confidence
+    LayerNorm on the sum of the two attention outputs. ``position_head`` (ours) regress = the paper's
+    MLP on the max over tokens, softargmax = the expected token-cell centre under a softmax over tokens
+    (`stnet.model.heads`). ``theta_v`` (D1): the visual confidence
     threshold on max F^v for the observation O_t (0.3 AV16.3, 0.35 CAV3D); None = no threshold, O_t
     always present (the reference code's observer never fails).
     """
@@ -69,6 +76,7 @@ class STNetConfig:
     pe_in: Literal["qkv", "qk"] = "qkv"
     layernorm: Literal["whole", "token"] = "whole"
     ln_after_sum: bool = True
+    position_head: Literal["regress", "softargmax"] = "regress"
     theta_v: float | None = 0.3
 
     def __post_init__(self) -> None:
@@ -108,8 +116,10 @@ class STNetConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> STNetConfig:
-        """Inverse of `to_dict`; unknown or missing fields raise ValueError naming them."""
+        """Inverse of `to_dict`; unknown or missing fields raise ValueError naming them (fields added
+        since older checkpoints, `_ADDED`, take the value those checkpoints were written with)."""
         fields = {f.name for f in dataclasses.fields(cls)}
+        data = {**{k: v for k, v in _ADDED.items() if k not in data}, **data}
         unknown, missing = sorted(set(data) - fields), sorted(fields - set(data))
         if unknown or missing:
             raise ValueError(f"STNetConfig: unknown fields {unknown}, missing fields {missing}")

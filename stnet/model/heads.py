@@ -1,7 +1,12 @@
-"""The prediction head (face position in the crop) and the quality-aware module (QAM).
+"""The prediction heads (face position in the crop) and the quality-aware module (QAM).
 
-Both read tokens (B, N, d), N = n * n in row-major (y, then x) order, and use bias-free MLPs as the
-reference does.
+All read tokens (B, N, d), N = n * n in row-major (y, then x) order, and use bias-free MLPs as the
+reference does. Two position heads (``STNetConfig.position_head``): `PositionHead`, the paper's direct
+regression from the max over tokens, and `SoftArgmaxHead` (ours, the lite preset's), the expected cell
+centre under a softmax over tokens: the max over tokens discards where a token is, so the regression has
+to decode the position from the positional encoding mixed into the channels, and it generalised poorly
+from the simulated training split (about 11 px validation error in the crop after 10 epochs, against
+2.6 px for the visual branch's own peak on a seated speaker).
 """
 
 from __future__ import annotations
@@ -24,6 +29,23 @@ class PositionHead(nn.Module):
 
     def forward(self, tokens: Tensor) -> Tensor:
         return self.mlp(tokens.amax(1))
+
+
+class SoftArgmaxHead(nn.Module):
+    """Face position in the search crop as an expectation over tokens: weights w = softmax over the N
+    tokens of MLP(token) (Linear d -> d -> 1, ReLU between, no biases), position = sum_i w_i c_i with c_i
+    (N, 2) crop pixels per token, learnt, initialised to the token grid's cell centres `cells`.
+    (B, N, d) -> (B, 2), (u, v) in crop pixels."""
+
+    def __init__(self, config: STNetConfig, cells: Tensor) -> None:
+        super().__init__()
+        d = config.width
+        self.score = mlp((d, d, 1), bias=False)
+        self.cells = nn.Parameter(cells.detach().clone().float())
+
+    def forward(self, tokens: Tensor) -> Tensor:
+        weights = self.score(tokens).squeeze(-1).softmax(-1)  # (B, N)
+        return weights @ self.cells
 
 
 class QualityAwareModule(nn.Module):

@@ -10,9 +10,10 @@
   ``get_preset("reference").replace(search_sizes=(300, 400, 500), audio_size=400)`` gives). Weights are
   interchangeable with ``paper``: the map size stays 35.
 - ``lite``: the same modules for CPUs: narrower channels (16..64), smaller images, per-token LayerNorms
-  (so any map size works), 10 x 10 maps, 156,000 parameters. Its 103 px template shows the face with a
-  margin (``template_context`` 2), so the three scales match faces of 43, 35 and 30 crop pixels, like
-  the paper's 51, 38 and 30. One tracking step takes 10 to 14 ms on 2 CPU cores (``docs/model.md``).
+  (so any map size works), 10 x 10 maps, and the soft-argmax position head (``stnet.model.heads``).
+  Its 103 px template shows the face with a margin (``template_context`` 2), so the three scales match
+  faces of 43, 35 and 30 crop pixels, like the paper's 51, 38 and 30. One tracking step takes 10 to
+  14 ms on 2 CPU cores (``docs/model.md``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ LITE = STNetConfig(
     audio_size=176,
     channels=(16, 32, 48, 48, 64),
     layernorm="token",
+    position_head="softargmax",
 )
 
 PRESETS: dict[str, STNetConfig] = {c.name: c for c in (PAPER, REFERENCE, LITE)}

@@ -27,7 +27,7 @@ from torch import Tensor, nn
 from .audio import AudioBranch
 from .config import STNetConfig
 from .fusion import CrossModalAttention
-from .heads import PositionHead, QualityAwareModule
+from .heads import PositionHead, QualityAwareModule, SoftArgmaxHead
 from .layers import init_weights
 from .presets import get_preset
 from .visual import VisualBranch, VisualFeatures
@@ -91,9 +91,10 @@ class STNet(nn.Module):
         self.feature_size = self.audio.backbone.cells
         self.visual = VisualBranch(c, self.feature_size)
         self.fusion = CrossModalAttention(c, self.feature_size)
-        self.position_head = PositionHead(c)
-        self.quality = QualityAwareModule(c, self.feature_size**2)
         self.register_buffer("cell_to_crop", self.visual.cell_to_crop().float(), persistent=False)
+        self.position_head = (PositionHead(c) if c.position_head == "regress"
+                              else SoftArgmaxHead(c, self._cell_centres()))
+        self.quality = QualityAwareModule(c, self.feature_size**2)
         self.register_buffer("box_sizes", self.visual.box_sizes().float(), persistent=False)
         init_weights(self)
 
@@ -137,6 +138,13 @@ class STNet(nn.Module):
                 yield self
         finally:
             self.train(training)
+
+    def _cell_centres(self) -> Tensor:
+        """(N, 2) crop pixels (u, v) of the token cells, row-major, by the scales' mean cell-to-crop map."""
+        a, b = self.cell_to_crop.mean(0)
+        i = torch.arange(self.feature_size, dtype=torch.float32)
+        vv, uu = torch.meshgrid(a * i + b, a * i + b, indexing="ij")
+        return torch.stack([uu, vv], -1).reshape(-1, 2)
 
     def _observe(self, visual: VisualFeatures) -> VisualObservation:
         score_map = visual.fused.detach().sum(1)

@@ -39,7 +39,16 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 from tqdm import tqdm
 
-from ..model import GCFNet, STNet, STNetConfig, load_weights, read_checkpoint, save_checkpoint
+from ..model import (
+    CheckpointError,
+    GCFNet,
+    STNet,
+    STNetConfig,
+    load_checkpoint,
+    load_weights,
+    read_checkpoint,
+    save_checkpoint,
+)
 from .tasks import GCFNetTask, STNetTask, VisualTask
 
 Stage = Literal["visual", "gcfnet", "stnet"]
@@ -142,14 +151,22 @@ def build_task(stage: Stage, config: STNetConfig, settings: StageSettings, init:
     network = STNet(config)
     init = init or {}
     if "visual" in init:
-        visual = STNet(config)
-        load_weights(visual, init["visual"])
-        network.visual.load_state_dict(visual.visual.state_dict())
-    if "gcfnet" in init:
-        gcf = GCFNet(config)
-        load_weights(gcf, init["gcfnet"])
-        network.audio.backbone.load_state_dict(gcf.backbone.state_dict())  # D5: conv1-conv6, fresh FC
+        network.visual.load_state_dict(_pretrained(init["visual"], config, STNet).visual.state_dict())
+    if "gcfnet" in init:  # D5: conv1-conv6, fresh FC
+        network.audio.backbone.load_state_dict(_pretrained(init["gcfnet"], config, GCFNet).backbone.state_dict())
     return STNetTask(network)
+
+
+def _pretrained(path: Path, config: STNetConfig, kind: type[STNet] | type[GCFNet]) -> STNet | GCFNet:
+    """A pre-training stage's checkpoint for the stnet stage: the same preset and model type, and branch
+    settings equal to `config`'s (the heads, which the stnet stage trains afresh, may differ)."""
+    model = load_checkpoint(path, preset=config.name)
+    if not isinstance(model, kind):
+        raise CheckpointError(f"{path}: holds a {type(model).__name__}, expected a {kind.__name__}")
+    heads = {"position_head": config.position_head}
+    if model.config.replace(**heads) != config:
+        raise CheckpointError(f"{path}: its {config.name} configuration differs from the model's beyond the heads")
+    return model
 
 
 def _network(task: nn.Module) -> STNet | GCFNet:
