@@ -26,7 +26,8 @@ from .baselines import track_csrt, track_gcf3d, track_stgcf, track_visual
 from .data.sequence import Sequence
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
-from .tracker import default_depths, initial_boxes, track_sequence
+from .track_cli import add_tracker_options, load_model, tracker_config
+from .tracker import TrackerConfig, default_depths, initial_boxes, track_sequence
 from .tracks import Track
 
 METHODS = ("stnet", "vo", "ao", "gcf", "csrt")
@@ -59,10 +60,13 @@ def ground_truth(sequence: Sequence, cam: str) -> Truth:
     return Truth(persons, gt2d, diagonal, gt3d)
 
 
-def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str) -> list[Track]:
+def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str,
+               config: TrackerConfig | None = None) -> list[Track]:
+    """Run one method on (sequence, camera) from the ground-truth initial boxes; `config` is the STNet
+    tracker's (default `TrackerConfig()`)."""
     starts = initial_boxes(sequence, cam)
     if method == "stnet":
-        return track_sequence(model, sequence, cam, progress=False)
+        return track_sequence(model, sequence, cam, config=config, progress=False)
     if method == "ao":
         return [track_stgcf(sequence, cam, default_depths(sequence, cam))]
     if method == "gcf":
@@ -111,11 +115,13 @@ def score(sequence: Sequence, cam: str, tracks: list[Track], method: str) -> dic
 
 
 def evaluate(sequences: list[Sequence], model: STNet, cameras: list[str] | None = None,
-             methods: tuple[str, ...] = METHODS, progress: bool = True) -> list[dict]:
+             methods: tuple[str, ...] = METHODS, progress: bool = True,
+             config: TrackerConfig | None = None) -> list[dict]:
+    """One score row (see `score`) per sequence x camera x method."""
     jobs = [(s, c, m) for s in sequences for c in (cameras or s.cameras) for m in methods]
     rows = []
     for seq, cam, method in tqdm(jobs, desc="eval", unit="run", disable=not progress):
-        rows.append(score(seq, cam, run_method(method, model, seq, cam), method))
+        rows.append(score(seq, cam, run_method(method, model, seq, cam, config), method))
     return rows
 
 
@@ -160,22 +166,24 @@ def add_parser(sub: argparse._SubParsersAction, resolve_split: Callable[[str], l
     p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
+    add_tracker_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder for results.md and results.json")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(run=lambda args: run(args, resolve_split))
 
 
 def run(args: argparse.Namespace, resolve_split: Callable[[str], list[Sequence]]) -> dict:
-    from .track_cli import load_model
-
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = set(methods) - set(METHODS)
     if unknown:
         raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
     model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
-    rows = evaluate(resolve_split(args.split), model, args.cameras.split(",") if args.cameras else None, methods)
+    config = tracker_config(args)
+    rows = evaluate(resolve_split(args.split), model, args.cameras.split(",") if args.cameras else None, methods,
+                    config=config)
     args.out.mkdir(parents=True, exist_ok=True)
-    md = f"# {args.split}\n\n" + tables(rows)
+    md = (f"# {args.split}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
+          f"{config.update_reset}\n\n" + tables(rows))
     (args.out / "results.md").write_text(md + "\n")
     (args.out / "results.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
     if not args.json:

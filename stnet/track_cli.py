@@ -36,12 +36,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="initial face box on frame 0 (pixels, 0-based); repeat per speaker")
     p.add_argument("--weights", type=Path, default=None,
                    help="STNet checkpoint (.safetensors); default: the weights shipped with the package")
-    p.add_argument("--theta1", type=float, default=TrackerConfig.theta1, help="template update threshold")
-    p.add_argument("--theta2", type=float, default=TrackerConfig.theta2, help="template reset threshold")
+    add_tracker_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--video", action="store_true", help="also write an MP4 overlay")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=run)
+
+
+def add_tracker_options(p: argparse.ArgumentParser) -> None:
+    """The STNet tracker switches a user may change from the command line."""
+    p.add_argument("--theta1", type=float, default=TrackerConfig.theta1,
+                   help=f"template update threshold on the quality q (default {TrackerConfig.theta1})")
+    p.add_argument("--theta2", type=float, default=TrackerConfig.theta2,
+                   help=f"template reset threshold on q (default {TrackerConfig.theta2})")
+    p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
+                   help="template update/reset rule: auto = for several speakers only (the paper), on, off")
+
+
+def tracker_config(args: argparse.Namespace) -> TrackerConfig:
+    return TrackerConfig(theta1=args.theta1, theta2=args.theta2, update_reset=args.update_reset)
 
 
 def open_sequence(spec: str) -> Sequence:
@@ -80,8 +93,7 @@ def run(args: argparse.Namespace) -> dict:
     sequence = open_sequence(args.sequence)
     if args.camera not in sequence.cameras:
         raise ValueError(f"--camera {args.camera}: the sequence has {', '.join(sequence.cameras)}")
-    config = TrackerConfig(theta1=args.theta1, theta2=args.theta2)
-    tracks = track_sequence(model, sequence, args.camera, parse_boxes(args.init), config=config)
+    tracks = track_sequence(model, sequence, args.camera, parse_boxes(args.init), config=tracker_config(args))
     # write into a temporary folder first: a failure leaves no partial output
     args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=args.out) as tmp:

@@ -114,8 +114,8 @@ def test_track_command_writes_nothing_when_it_fails(tmp_path, rig, monkeypatch):
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="disk full"):
         stnet.track_cli.run(stnet.track_cli.argparse.Namespace(
-            sequence=str(folder), camera="cam1", init=[], weights=weights, theta1=0.98, theta2=0.94, out=out,
-            video=False, json=True))
+            sequence=str(folder), camera="cam1", init=[], weights=weights, theta1=0.98, theta2=0.94,
+            update_reset="auto", out=out, video=False, json=True))
     assert list(out.iterdir()) == []  # neither the CSV and JSON written before the plot nor a temporary folder
 
 

@@ -89,7 +89,8 @@ def test_streaming_matches_whole_sequence(model, seq, rig, tracks):
     assert all(isinstance(e, Estimate) for row in out for e in row)
     for j, track in enumerate(tracks):
         uv = np.array([(row[j].u, row[j].v) for row in out])
-        np.testing.assert_allclose(uv, track.uv, rtol=0, atol=1e-6)
+        # GCC batches of other sizes round differently (float32 network): equal to a 1e-4 px
+        np.testing.assert_allclose(uv, track.uv, rtol=0, atol=1e-4)
         assert [row[j].state for row in out] == track.state
 
 
@@ -126,15 +127,20 @@ def test_bad_frames_reuse_the_previous_one(model, rig):
     assert "bad-frame" in _tags(t.state[1]) and not any("bad-frame" in _tags(s) for s in t.state[::2])
 
 
-def test_speaker_leaving_the_view_and_box_partly_outside(model, rig):
+def test_speaker_leaving_the_view_and_box_partly_outside(rig):
     seq = BlobSequence(rig, frames=6, starts=((352.0, 20.0),), velocity=(20.0, -10.0))
-    t = track_sequence(model, seq, CAM, depths=DEPTHS, progress=False)[0]
+    torch.manual_seed(0)
+    leaving = STNet("lite")  # a network that always answers "at the crop's top-right corner"
+    with torch.no_grad():
+        leaving.position_head.cells[:] = torch.tensor([119.0, 0.0])
+    t = track_sequence(leaving, seq, CAM, depths=DEPTHS, progress=False)[0]
     assert seq.truth(CAM)["person1"].face_box[0, 0] + 2 * RADIUS > 360  # the initial box crosses the edge
     assert np.isfinite(t.uv).all() and np.isfinite(t.xyz).all()
     assert ((t.uv >= 0) & (t.uv <= [359, 287])).all()
-    assert any("clamped" in _tags(s) for s in t.state)  # the blob leaves at ~20 px/frame: the tracker says so
-    margin = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(margin_px=30), progress=False)[0]
-    assert ((margin.uv >= -30) & (margin.uv <= [389, 317])).all()
+    assert all("clamped" in _tags(s) for s in t.state[1:])  # beyond the corner every frame: the tracker says so
+    np.testing.assert_allclose(t.uv[1:], np.broadcast_to([359.0, 0.0], t.uv[1:].shape))
+    margin = track_sequence(leaving, seq, CAM, depths=DEPTHS, config=TrackerConfig(margin_px=30), progress=False)[0]
+    np.testing.assert_allclose(margin.uv[1:], np.broadcast_to([389.0, -30.0], margin.uv[1:].shape))
 
 
 def test_box_outside_the_image_is_refused(model, rig, seq):
