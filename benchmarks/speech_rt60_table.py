@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,10 +29,14 @@ import scipy.io.wavfile
 import scipy.signal
 from pyroomacoustics.experimental import measure_rt60
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the shared source placement
+
+from _signals import sources_in_view
+
 import avgeom
 from avgeom.grids import image_grid
-from avgeom.maps import AcousticSetup, GCCStream, MapGrid, StGCFStream, av163_depths, room_mask
-from avgeom.roomsim import AV163_SHOEBOX, simulate
+from avgeom.maps import AcousticSetup, GCCStream, MapGrid, StGCFStream, av163_depths
+from avgeom.roomsim import simulate
 
 TEXT = "Please sit down at the table. The meeting starts in five minutes, so let us begin with the budget."
 RT60S = (0.0, 0.3, 0.6)
@@ -73,20 +78,6 @@ def procedural_speech(fs: int, seconds: float = 6.0, seed: int = 0) -> np.ndarra
     return np.concatenate(out)
 
 
-def sources_between_planes(camera, depths, room, n, seed):
-    """n (pixel, world point) at depth midway between two consecutive planes, inside room and shoebox."""
-    rng = np.random.default_rng(seed)
-    lo, hi = (np.asarray(b) + s for b, s in zip(AV163_SHOEBOX, (0.2, -0.2)))
-    out = []
-    while len(out) < n:
-        uv = rng.uniform([30, 30], [330, 258])
-        k = int(rng.integers(0, len(depths) - 1))
-        p = camera.backproject(uv, np.float64((depths[k] + depths[k + 1]) / 2))
-        if room_mask(p, room) and np.all(p > lo) and np.all(p < hi):
-            out.append((uv, p))
-    return out
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sources", type=int, default=6, help="sources per camera and RT60")
@@ -107,7 +98,8 @@ def main() -> None:
     for camera, cam in rig.cameras.items():
         depths = av163_depths("seq24", camera)
         grid = MapGrid(cam, image_grid(cam.width, cam.height), depths, setup)
-        for n, (uv, p) in enumerate(sources_between_planes(cam, depths, rig.room, args.sources, seed=11)):
+        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.room, args.sources, seed=11, margin=30,
+                                                        between=True)):
             for rt60 in RT60S:
                 x = simulate(speech, p, setup.mic_positions.numpy(), rig.fs, rt60=rt60, snr_db=20, seed=n,
                              c=args.c_sim)

@@ -1,10 +1,13 @@
-"""Free-field test signals: white noise with exact fractional delays per channel (phase ramps)."""
+"""Test signals and sources: white noise with exact fractional delays per channel (phase ramps), and
+random source positions a camera sees inside the AV16.3 room."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from avgeom.framing import Framing
+from avgeom.maps import room_mask
+from avgeom.roomsim import AV163_SHOEBOX
 
 
 def delayed_noise(delays: np.ndarray, length: int, seed: int = 0) -> np.ndarray:
@@ -34,3 +37,20 @@ def source_frames(point: np.ndarray, mic_positions: np.ndarray, fs: float = 1600
         x = x + rng.standard_normal(x.shape) * np.sqrt(np.mean(x**2) / 10 ** (snr_db / 10))
     start = framing.hop * 2
     return framing.frames(x[:, start: start + framing.hop * (n_frames + 1)].astype(np.float32))
+
+
+def sources_in_view(camera, depths, room, n: int, seed: int, margin: float = 20.0, between: bool = False) -> list:
+    """n (pixel (2,), plane index k, world point (3,)): random pixels at least `margin` px inside the
+    image, at depth plane k, or midway between planes k and k + 1 with `between`; kept when inside the
+    room mask and 0.2 m inside `AV163_SHOEBOX`."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (np.asarray(b) + s for b, s in zip(AV163_SHOEBOX, (0.2, -0.2)))
+    out = []
+    while len(out) < n:
+        uv = rng.uniform([margin, margin], [camera.width - margin, camera.height - margin])
+        k = int(rng.integers(0, len(depths) - 1 if between else len(depths)))
+        depth = (depths[k] + depths[k + 1]) / 2 if between else depths[k]
+        p = camera.backproject(uv, np.float64(depth))
+        if room_mask(p, room) and np.all(p > lo) and np.all(p < hi):
+            out.append((uv, k, p))
+    return out

@@ -13,28 +13,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _signals import sources_in_view
 
 from avgeom.framing import Framing
 from avgeom.grids import image_grid
-from avgeom.maps import AcousticSetup, MapGrid, av163_depths, room_mask, stgcf
-from avgeom.roomsim import AV163_SHOEBOX, simulate
+from avgeom.maps import AcousticSetup, MapGrid, av163_depths, stgcf
+from avgeom.roomsim import simulate
 
 SOURCES = 24
 """Sources per camera."""
-
-
-def sources_on_depth_planes(camera, depths, room, n, seed):
-    """n (pixel, depth index, world point) inside the image margin, the room mask and the shoebox."""
-    rng = np.random.default_rng(seed)
-    lo, hi = (np.asarray(b) + s for b, s in zip(AV163_SHOEBOX, (0.2, -0.2)))
-    out = []
-    while len(out) < n:
-        uv = rng.uniform([20, 20], [340, 268])
-        k = int(rng.integers(0, len(depths)))
-        p = camera.backproject(uv, np.float64(depths[k]))
-        if room_mask(p, room) and np.all(p > lo) and np.all(p < hi):
-            out.append((uv, k, p))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +34,7 @@ def peak_errors(rig) -> dict[str, np.ndarray]:
         depths = av163_depths("seq24", camera)
         grids = [MapGrid(cam, image_grid(cam.width, cam.height), depths, s) for s in setups]
         errors = []
-        for n, (uv, _, p) in enumerate(sources_on_depth_planes(cam, depths, rig.room, SOURCES, seed=7)):
+        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.room, SOURCES, seed=7)):
             noise = np.random.default_rng(n).standard_normal(framing.hop * 16 + framing.length)
             x = simulate(noise, p, rig.mics.positions.numpy(), rig.fs, snr_db=20, seed=n)
             frames = framing.frames(torch.from_numpy(x))[-15:]
