@@ -13,9 +13,11 @@ import numpy as np
 
 from .tdoa import SPEED_OF_SOUND
 
-AV163_SHOEBOX = ((-1.9, -3.3, -0.8), (1.9, 2.3, 1.8))
-"""An AV16.3-sized room, world metres: 3.8 x 5.6 x 2.6 m enclosing the three cameras, its floor 0.8 m
-below the table top (z = 0). The corpus gives no wall positions; this box is our assumption."""
+AV163_SHOEBOX = ((-1.8, -7.2, -0.75), (1.8, 2.121, 1.65))
+"""An AV16.3-sized room, world metres: 3.6 x 9.321 x 2.4 m, the rig's room box in x and y grown to hold
+the three cameras 0.1 m inside, its floor 0.75 m below the table top (z = 0). The corpus gives no wall
+positions; this box is our assumption, and the scene simulator builds the same one for the AV16.3 rig
+(`stnet.sim.scene.room_box_for`; a test keeps the two equal)."""
 
 MAX_ORDER = 40
 """Cap on the image-source order for reverberant rooms (inverse Sabine asks up to ~60 at RT60 0.6 s)."""

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from avgeom.roomsim import AV163_SHOEBOX
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import SCENARIOS, SPLITS, make_scene, simulate
 from stnet.sim.activity import SILENT, SpeechActivity, conversation
@@ -22,6 +23,7 @@ from stnet.sim.geometry import ray_ellipsoid
 from stnet.sim.motion import Track
 from stnet.sim.pipeline import VideoJob
 from stnet.sim.render import CameraRenderer, PersonState, exposure_at, pixel_rays
+from stnet.sim.scene import room_box_for
 from stnet.sim.truth import ground_truth
 from stnet.sim.voice import SPEECH_RMS, speech
 
@@ -125,6 +127,14 @@ def test_scenarios_build_inside_the_room(name, rig):
     assert len(tops) == len(scene.people), "people must look different"
     if name == "sot2-silent-second":
         assert scene.people[1].speech.total == 0 and scene.people[0].speech.total > 5
+
+
+def test_the_simulated_room_is_the_acoustics_shoebox(rig):
+    """One AV16.3 room: the scene simulator's box for the rig is `avgeom.roomsim.AV163_SHOEBOX`."""
+    lo, hi, table_z = room_box_for(rig)
+    np.testing.assert_allclose(lo, AV163_SHOEBOX[0], atol=1e-3)
+    np.testing.assert_allclose(hi, AV163_SHOEBOX[1], atol=1e-3)
+    assert table_z == 0.0
 
 
 def test_walker_leaves_and_reenters_the_views(rig):
