@@ -157,9 +157,7 @@ class AcousticSetup:
         a camera cannot image (NaN from `Camera.depth_planes`, e.g. off-image corners of a search crop at
         the image border) are masked: their GCF is 0, like points outside the room."""
         finite = torch.isfinite(points).all(dim=-1)
-        if self.room is None:
-            return finite
-        return finite & room_mask(_finite_or_centre(points, self.mic_positions), self.room)
+        return finite if self.room is None else finite & room_mask(points, self.room)  # NaN fails room_mask too
 
 
 def _finite_or_centre(points: torch.Tensor, mic_positions: torch.Tensor) -> torch.Tensor:
@@ -316,9 +314,7 @@ def vggcf(
     w = selection.weights(n_frames)  # t = 0 (newest) first
     sums = lookup_matrix(setup.lag_index(guide, flat=True).reshape(-1, n_pairs), columns.shape[0]) @ columns
     guide_maps = sums.T.reshape(n_frames, *guide.shape[:2]).flip(0) * (w / n_pairs)[:, None, None]
-    mask = setup.mask(guide)
-    if mask is not None:
-        guide_maps = guide_maps * mask
+    guide_maps = guide_maps * setup.mask(guide)
     t, k, scores = selection.choose(guide_maps.amax(dim=-1))
     # stage 2 at the chosen (t, k): one look-up table per distinct depth, read for all its frames at once
     maps = torch.empty(len(t), search.shape[1], dtype=torch.float64)
@@ -327,9 +323,7 @@ def vggcf(
         i = torch.nonzero(which == j)[:, 0]
         maps[i] = (lookup_matrix(flat, columns.shape[0]) @ columns[:, n_frames - 1 - t[i]]).T
     maps = maps * (w[t] / n_pairs)[:, None]
-    mask = setup.mask(search[k])
-    if mask is not None:
-        maps = maps * mask
+    maps = maps * setup.mask(search[k])
     maps = maps.reshape(-1, *search_uv.shape[:2])
     return _result(maps, search_uv, t, k, scores, d, selection.depth_rule)
 

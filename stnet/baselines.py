@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import cv2
@@ -86,26 +86,36 @@ def _newest_audio_frames(sequence: Sequence, cam: str, stream: GCCStream, histor
         yield newest
 
 
+def _audio_track(sequence: Sequence, cam: str, stream: GCCStream, history: int,
+                 locate: Callable[[int], tuple[Any, Any, str]], speaker: str) -> Track:
+    """One audio-only estimate per video frame: `locate(newest audio frame)` -> (uv, xyz, state) once
+    `history` audio frames exist; before (or past the recording) NaN, state "no-audio"."""
+    times = sequence.frame_times(cam)
+    uv, xyz, states = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), []
+    for i, newest in enumerate(_newest_audio_frames(sequence, cam, stream, history)):
+        if newest is None:
+            states.append("no-audio")
+            continue
+        uv[i], xyz[i], state = locate(newest)
+        states.append(state)
+    return Track(speaker, np.arange(len(times)), times, uv, xyz, state=states)
+
+
 def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio") -> Track:
     """Audio-only (the paper's AO / stGCF): per video frame, the peak pixel of the full-image stGCF
     (120 x 96 grid at `depths`, the 15 audio frames ending at the frame's time); 3D = that pixel at the
     peak's depth. Frames without 15 audio frames of recorded history are NaN, state "no-audio"."""
-    rig = sequence.rig
-    camera = rig.cameras[cam]
-    setup = AcousticSetup.from_rig(rig)
+    camera = sequence.rig.cameras[cam]
+    setup = AcousticSetup.from_rig(sequence.rig)
     stream = GCCStream(setup)
     full = StGCFStream(stream, MapGrid(camera, image_grid(camera.width, camera.height), depths, setup))
-    times = sequence.frame_times(cam)
-    uv, xyz, states = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), []
-    for i, newest in enumerate(_newest_audio_frames(sequence, cam, stream, full.m1)):
-        if newest is None:
-            states.append("no-audio")
-            continue
+
+    def locate(newest: int) -> tuple[Any, Any, str]:
         res = full.at_audio_frame(newest)
-        uv[i] = res.peak_uv.numpy()
-        xyz[i] = camera.backproject(res.peak_uv, torch.tensor(res.depth, dtype=torch.float64)).numpy()
-        states.append("track")
-    return Track(speaker, np.arange(len(times)), times, uv, xyz, state=states)
+        xyz = camera.backproject(res.peak_uv, torch.tensor(res.depth, dtype=torch.float64))
+        return res.peak_uv.numpy(), xyz.numpy(), "track"
+
+    return _audio_track(sequence, cam, stream, full.m1, locate, speaker)
 
 
 def track_gcf3d(sequence: Sequence, cam: str, step: float = 0.1, speaker: str = "audio") -> Track:
@@ -113,24 +123,19 @@ def track_gcf3d(sequence: Sequence, cam: str, step: float = 0.1, speaker: str = 
     newest 40 ms audio frame (no temporal window, no depth planes) on a `step`-metre lattice filling the
     rig's room box; xyz = its peak, uv = the peak projected into `cam`. A peak the camera cannot image
     (behind it or beyond its lens model) has uv NaN, state "not-imaged"; no audio yet: "no-audio"."""
-    rig = sequence.rig
-    camera = rig.cameras[cam]
-    setup = AcousticSetup.from_rig(rig)
+    camera = sequence.rig.cameras[cam]
+    setup = AcousticSetup.from_rig(sequence.rig)
     stream = GCCStream(setup, history=1)
-    points = room_grid(*rig.room, step)
+    points = room_grid(*sequence.rig.room, step)
     field = GCFOperator(setup.lag_index(points), setup.width, setup.mask(points))
-    times = sequence.frame_times(cam)
-    uv, xyz, states = np.full((len(times), 2), np.nan), np.full((len(times), 3), np.nan), []
-    for i, newest in enumerate(_newest_audio_frames(sequence, cam, stream, 1)):
-        if newest is None:
-            states.append("no-audio")
-            continue
+
+    def locate(newest: int) -> tuple[Any, Any, str]:
         values = field(stream.frames(torch.tensor([newest])), torch.float64)[0]
         peak = points.reshape(-1, 3)[int(values.argmax())]
-        xyz[i] = peak.numpy()
-        uv[i] = camera.project(peak).numpy()
-        states.append("track" if np.isfinite(uv[i]).all() else "not-imaged")
-    return Track(speaker, np.arange(len(times)), times, uv, xyz, state=states)
+        uv = camera.project(peak).numpy()
+        return uv, peak.numpy(), "track" if np.isfinite(uv).all() else "not-imaged"
+
+    return _audio_track(sequence, cam, stream, 1, locate, speaker)
 
 
 def track_visual(model: STNet, sequence: Sequence, cam: str, init_box: tuple[float, float, float, float],

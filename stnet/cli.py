@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from . import demo, evaluate, track_cli
 from .sim.cli import add_simulate_parser, run_simulate
@@ -38,9 +37,3 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(summary, indent=1, default=str))
     return 0
 
-
-def output_dir(path: str | Path) -> Path:
-    """Create (if needed) and return an output folder."""
-    p = Path(path)
-    p.mkdir(parents=True, exist_ok=True)
-    return p

@@ -31,7 +31,6 @@ from .tracker import TrackerConfig, default_depths, initial_boxes, track_sequenc
 from .tracks import Track
 
 METHODS = ("stnet", "vo", "ao", "gcf", "csrt")
-AUDIO_ONLY = ("ao", "gcf")  # one estimate per frame, not per person
 
 
 class Truth(NamedTuple):
@@ -64,7 +63,8 @@ def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str,
                config: TrackerConfig | None = None) -> list[Track]:
     """Run one method on (sequence, camera) from the ground-truth initial boxes; `config` is the STNet
     tracker's (default `TrackerConfig()`)."""
-    starts = initial_boxes(sequence, cam)
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if method == "stnet":
         return track_sequence(model, sequence, cam, config=config, progress=False)
     if method == "ao":
@@ -72,14 +72,12 @@ def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str,
     if method == "gcf":
         return [track_gcf3d(sequence, cam)]
     tracks = []
-    for person, (first, box) in starts.items():
+    for person, (first, box) in initial_boxes(sequence, cam).items():
         if method == "vo":
             tracks.append(track_visual(model, sequence, cam, box, first, person))
-        elif method == "csrt":
+        else:
             frames = (sequence.frame(cam, i) for i in range(first, sequence.num_frames(cam)))
             tracks.append(track_csrt(frames, sequence.frame_times(cam)[first:], box, person, first))
-        else:
-            raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     return tracks
 
 
@@ -95,15 +93,16 @@ def estimates(tracks: list[Track], persons: list[str], frames: int) -> tuple[np.
     return uv, xyz
 
 
-def score(sequence: Sequence, cam: str, tracks: list[Track], method: str) -> dict:
-    persons, gt2d, diagonal, gt3d = ground_truth(sequence, cam)
+def score(sequence: Sequence, cam: str, tracks: list[Track], method: str, truth: Truth | None = None) -> dict:
+    """The metrics of `tracks` on (sequence, camera); `truth` is its `ground_truth` (computed if None)."""
+    persons, gt2d, diagonal, gt3d = truth or ground_truth(sequence, cam)
     uv, xyz = estimates(tracks, persons, len(gt2d))
     cam_ = sequence.rig.cameras[cam]
     gate = image_gate(cam_.width, cam_.height)
     row = {"sequence": sequence.name, "camera": cam, "method": method, "persons": len(persons),
            "mae_px": mae(uv, gt2d), "mae_3d_m": mae(xyz, gt3d), "acc": acc(uv, gt2d, diagonal)}
     # MOT: only frames with ground truth count; estimates on frames without it are not judged
-    one_per_target = method not in AUDIO_ONLY
+    one_per_target = all(t.speaker in persons for t in tracks)  # else audio only: one estimate per frame
     if one_per_target:
         hyp = np.where(np.isfinite(gt2d), uv, np.nan)
     else:  # one audio estimate per frame with any ground truth
@@ -118,10 +117,14 @@ def evaluate(sequences: list[Sequence], model: STNet, cameras: list[str] | None 
              methods: tuple[str, ...] = METHODS, progress: bool = True,
              config: TrackerConfig | None = None) -> list[dict]:
     """One score row (see `score`) per sequence x camera x method."""
-    jobs = [(s, c, m) for s in sequences for c in (cameras or s.cameras) for m in methods]
+    views = [(s, c) for s in sequences for c in (cameras or s.cameras)]
     rows = []
-    for seq, cam, method in tqdm(jobs, desc="eval", unit="run", disable=not progress):
-        rows.append(score(seq, cam, run_method(method, model, seq, cam, config), method))
+    with tqdm(total=len(views) * len(methods), desc="eval", unit="run", disable=not progress) as bar:
+        for seq, cam in views:
+            truth = ground_truth(seq, cam)
+            for method in methods:
+                rows.append(score(seq, cam, run_method(method, model, seq, cam, config), method, truth))
+                bar.update()
     return rows
 
 

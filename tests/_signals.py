@@ -51,6 +51,6 @@ def sources_in_view(camera, depths, room, n: int, seed: int, margin: float = 20.
         k = int(rng.integers(0, len(depths) - 1 if between else len(depths)))
         depth = (depths[k] + depths[k + 1]) / 2 if between else depths[k]
         p = camera.backproject(uv, np.float64(depth))
-        if room_mask(p, room) and np.all(p > lo) and np.all(p < hi):
+        if room_mask(p, room) and room_mask(p, (lo, hi)):
             out.append((uv, k, p))
     return out

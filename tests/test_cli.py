@@ -41,21 +41,12 @@ def test_module_entry_point_reports_errors(tmp_path):
 
 def test_track_command_writes_every_output(tmp_path, rig, capsys):
     """`stnet track` on a sequence stored in the AV16.3 layout, with a (random) lite checkpoint."""
-    import torch
-    from _scenes import CAM, BlobSequence
+    from _scenes import CAM
 
-    from stnet.data.av163 import write_av163_sequence
-    from stnet.model import STNet, save_checkpoint
-
-    blobs = BlobSequence(rig, frames=8)
-    n = len(blobs.times)
-    folder = write_av163_sequence(
-        tmp_path, "blobs", "av16.3", {CAM: (blobs.frame(CAM, i) for i in range(n))}, {CAM: blobs.times},
-        blobs.audio.read(0, blobs.audio.num_samples), 16000, {CAM: blobs.truth(CAM)})
-    torch.manual_seed(0)
-    save_checkpoint(STNet("lite"), tmp_path / "lite.safetensors")
+    n = 8
+    folder, weights = stored_blobs(tmp_path, rig, frames=n)
     out = tmp_path / "out"
-    assert main(["track", str(folder), "--camera", CAM, "--weights", str(tmp_path / "lite.safetensors"),
+    assert main(["track", str(folder), "--camera", CAM, "--weights", str(weights),
                  "--out", str(out), "--video", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["speakers"] == ["person1", "person2"] and summary["frames"] == n

@@ -106,13 +106,17 @@ def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
     model_type = _MODELS.get(header["model"])
     if model_type is None:
         raise CheckpointError(f"{path}: unknown model type {header['model']!r}, expected one of {list(_MODELS)}")
-    try:
-        config = STNetConfig.from_dict(header["config"]).replace(**dict(overrides or {}))
-    except (TypeError, ValueError) as e:
-        raise CheckpointError(f"{path}: bad configuration ({e})") from None
-    model = model_type(config)
+    model = model_type(_stored_config(header, path, overrides))
     _load_state(model, tensors, path)
     return model.eval()
+
+
+def _stored_config(header: dict, path: str | os.PathLike[str], overrides: dict | None = None) -> STNetConfig:
+    """The configuration stored in a checkpoint's header, with `overrides` applied."""
+    try:
+        return STNetConfig.from_dict(header["config"]).replace(**dict(overrides or {}))
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: bad configuration ({e})") from None
 
 
 def load_weights(model: STNet | GCFNet, path: str | os.PathLike[str]) -> None:
@@ -121,10 +125,7 @@ def load_weights(model: STNet | GCFNet, path: str | os.PathLike[str]) -> None:
     if header["model"] != type(model).__name__:
         raise CheckpointError(f"{path}: holds a {header['model']}, the model is a {type(model).__name__}")
     mine = model.config.to_dict()
-    try:  # fills in fields added since the file was written
-        theirs = STNetConfig.from_dict(header["config"]).to_dict()
-    except (TypeError, ValueError) as e:
-        raise CheckpointError(f"{path}: bad configuration ({e})") from None
+    theirs = _stored_config(header, path).to_dict()  # fills in fields added since the file was written
     if header["preset"] != model.config.name or theirs != mine:
         fields = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
         diff = "; ".join(f"{k}: {theirs.get(k)!r} in the file, {mine.get(k)!r} in the model" for k in fields)

@@ -119,7 +119,7 @@ class STNetConfig:
         """Inverse of `to_dict`; unknown or missing fields raise ValueError naming them (fields added
         since older checkpoints, `_ADDED`, take the value those checkpoints were written with)."""
         fields = {f.name for f in dataclasses.fields(cls)}
-        data = {**{k: v for k, v in _ADDED.items() if k not in data}, **data}
+        data = {**_ADDED, **data}
         unknown, missing = sorted(set(data) - fields), sorted(fields - set(data))
         if unknown or missing:
             raise ValueError(f"STNetConfig: unknown fields {unknown}, missing fields {missing}")

@@ -41,6 +41,8 @@ import pyroomacoustics as pra
 from scipy.fft import irfft, next_fast_len, rfft
 from scipy.signal import fftconvolve
 
+from avgeom.tdoa import SPEED_OF_SOUND
+
 from .voice import SPEECH_RMS
 
 CROSSFADE = 0.010
@@ -63,7 +65,7 @@ class Acoustics:
     max_order: int = 10
     step: float = 0.05
     max_hop: float = 0.5
-    c: float = 340.0  # m/s, the project's default
+    c: float = SPEED_OF_SOUND  # m/s, the project's default
 
     def __post_init__(self) -> None:
         if not (self.rt60 >= 0 and math.isfinite(self.rt60)):

@@ -275,14 +275,15 @@ def _run_epoch(model: nn.Module, task: nn.Module, loader: DataLoader, optimizer:
     bar = tqdm(loader, desc=desc, unit="batch", disable=not (progress and pr.main), leave=False)
     for batch in bar:
         losses, _ = model(_to(batch, pr.device))
-        if not torch.isfinite(losses["total"]):
-            raise FloatingPointError(f"{desc}: the loss is {float(losses['total'].detach())}; lower the learning rate")
+        total = float(losses["total"].detach())  # one device sync per step
+        if not math.isfinite(total):
+            raise FloatingPointError(f"{desc}: the loss is {total}; lower the learning rate")
         optimizer.zero_grad(set_to_none=True)
         losses["total"].backward()
         optimizer.step()
         for k, v in losses.items():
             sums[k] = sums.get(k, 0) + v.detach()
-        bar.set_postfix(loss=f"{float(losses['total'].detach()):.4g}")
+        bar.set_postfix(loss=f"{total:.4g}")
     means = torch.stack([sums[k] for k in sorted(sums)]) / max(1, len(loader))
     if pr.world > 1:
         dist.all_reduce(means)
