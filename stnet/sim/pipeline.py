@@ -27,6 +27,8 @@ from stnet.data.av163 import write_av163_sequence
 
 from .audio import Acoustics, simulate_audio
 from .body import body, mouth
+from .labels import SUFFIX as CONDITIONS_SUFFIX
+from .labels import empty_labels, format_conditions
 from .render import CameraRenderer, PersonState, exposure_at, single_threaded
 from .scenarios import make_scene
 from .scene import Scene
@@ -125,6 +127,7 @@ def simulate(
     settings = {"rt60_s": rt60, "snr_db": snr_db, "voice": voice, "shutter_s": shutter, "max_order": max_order,
                 "video_offsets_frames": offsets}
     sidecar = json.dumps(describe(scene, settings), indent=2, sort_keys=True) + "\n"
+    labels = format_conditions(empty_labels())
     with single_threaded():  # the parallelism is the worker processes'
         job = _video_job(scene, cams, dry, n_frames, shutter)
         with _Pool(workers, job) as pool:
@@ -136,7 +139,8 @@ def simulate(
                 times = {c: f / scene.fps for c, f in frames.items()}
                 path = write_av163_sequence(out_dir, name, rig, streams, times, audio, scene.fs,
                                             ground_truth(scene, frames), video, overwrite=overwrite,
-                                            extra_files={f"{name}_simulation.json": sidecar})
+                                            extra_files={f"{name}_simulation.json": sidecar,
+                                                         f"{name}{CONDITIONS_SUFFIX}": labels})
     return path
 
 
