@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from avgeom.roomsim import AV163_SHOEBOX
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import SCENARIOS, SPLITS, make_scene, simulate
 from stnet.sim.activity import SILENT, SpeechActivity, conversation
@@ -20,7 +19,7 @@ from stnet.sim.audio import Acoustics, diffuse_tail, room_model, simulate_audio,
 from stnet.sim.body import PARTS, body, mouth
 from stnet.sim.cli import add_simulate_parser, run_simulate
 from stnet.sim.geometry import ray_ellipsoid
-from stnet.sim.motion import Track
+from stnet.sim.motion import Trajectory
 from stnet.sim.pipeline import VideoJob
 from stnet.sim.render import CameraRenderer, PersonState, exposure_at, pixel_rays
 from stnet.sim.scene import room_box_for
@@ -118,7 +117,7 @@ def test_scenarios_build_inside_the_room(name, rig):
                 "mot-occlude": 2, "mot-three": 3}[name]
     assert len(scene.people) == expected
     t = np.arange(0, 12.0, 0.1)
-    lo, hi = (b.numpy() for b in rig.room)
+    lo, hi = (b.numpy() for b in rig.source_box)
     for p in scene.people:
         m = mouth(body(p, t, scene.room.floor_z))
         assert ((m > lo) & (m < hi)).all(), f"{p.id}'s mouth leaves the room mask"
@@ -130,10 +129,13 @@ def test_scenarios_build_inside_the_room(name, rig):
 
 
 def test_the_simulated_room_is_the_acoustics_shoebox(rig):
-    """One AV16.3 room: the scene simulator's box for the rig is `avgeom.roomsim.AV163_SHOEBOX`."""
+    """One AV16.3 room: the scene simulator's box for the rig is the rig file's room (`Rig.room_box`),
+    which holds every camera inside it."""
     lo, hi, table_z = room_box_for(rig)
-    np.testing.assert_allclose(lo, AV163_SHOEBOX[0], atol=1e-3)
-    np.testing.assert_allclose(hi, AV163_SHOEBOX[1], atol=1e-3)
+    np.testing.assert_array_equal(lo, rig.room_box[0].numpy())
+    np.testing.assert_array_equal(hi, rig.room_box[1].numpy())
+    centres = np.stack([c.center.numpy() for c in rig.cameras.values()])
+    assert ((centres > lo) & (centres < hi)).all()
     assert table_z == 0.0
 
 
@@ -153,7 +155,7 @@ def test_conversations_overlap_and_pause():
 
 
 def test_track_holds_ends_and_never_overshoots():
-    track = Track(np.array([0.0, 1.0, 2.0, 3.0]), np.array([[0.0], [1.0], [1.0], [-1.0]]))
+    track = Trajectory(np.array([0.0, 1.0, 2.0, 3.0]), np.array([[0.0], [1.0], [1.0], [-1.0]]))
     t = np.linspace(-1, 4, 501)
     v = track(t)[:, 0]
     assert v.max() <= 1.0 + 1e-12 and v.min() >= -1.0 - 1e-12
@@ -233,16 +235,15 @@ def test_rays_carry_the_lens_distortion(rig):
 
 def test_frames_are_lit_noisy_and_blurred(rig):
     scene = make_scene("mot-cross", 2, 6.0, rig)
-    renderers = {"cam1": CameraRenderer(rig.cameras["cam1"], scene.room)}
     closed = np.zeros((len(scene.people), 150))
-    sharp = VideoJob(scene, renderers, closed, 0.0, 1).frames("cam1", [75, 76])
-    blurred = VideoJob(scene, renderers, closed, 0.02, 1).frames("cam1", [75, 76])
+    sharp = VideoJob.build(scene, ["cam1"], closed, 0.0).frames("cam1", [75, 76])
+    blurred = VideoJob.build(scene, ["cam1"], closed, 0.02).frames("cam1", [75, 76])
     assert sharp[0].dtype == np.uint8 and sharp[0].shape == (288, 360, 3)
     noise = sharp[0].astype(int) - sharp[1].astype(int)
     assert 1.0 < noise[:40, :40].std() < 8.0, "sensor noise differs frame to frame"
     edges = lambda img: np.abs(np.diff(img.astype(float), axis=1)).mean()  # noqa: E731
     assert edges(blurred[0]) < edges(sharp[0]), "motion blur softens the walkers' edges"
-    assert VideoJob(scene, renderers, closed, 0.02, 1).frames("cam1", [75])[0].tobytes() == blurred[0].tobytes()
+    assert VideoJob.build(scene, ["cam1"], closed, 0.02).frames("cam1", [75])[0].tobytes() == blurred[0].tobytes()
 
 
 # --- audio -------------------------------------------------------------------------------------------------

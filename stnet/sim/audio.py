@@ -43,6 +43,7 @@ from scipy.signal import fftconvolve
 
 from avgeom.tdoa import SPEED_OF_SOUND
 
+from .motion import fade_window
 from .voice import SPEECH_RMS
 
 CROSSFADE = 0.010
@@ -134,7 +135,7 @@ def early_rirs(model: RoomModel, positions: np.ndarray) -> list[np.ndarray]:
         for m, r in enumerate(rirs):
             block[m, :min(len(r), length)] = r[:length]
         if model.keep:
-            block *= _fade(length, int(CROSSFADE * model.fs), rising=False)
+            block *= fade_window(length, int(CROSSFADE * model.fs), rising=False)
         out.append(block)
     return out
 
@@ -160,7 +161,7 @@ def diffuse_tail(model: RoomModel, rt60: float, rng: np.random.Generator) -> tup
     t = (start + np.arange(length)) / fs
     volume = float(np.prod(model.size))
     tail *= np.sqrt(4 * np.pi * c / (volume * fs) * np.exp(-13.82 * t / rt60))
-    tail *= _fade(length, int(CROSSFADE * fs), rising=True)
+    tail *= fade_window(length, int(CROSSFADE * fs), rising=True)
     return start, tail.astype(np.float32)
 
 
@@ -184,9 +185,9 @@ def sub_sources(signal: np.ndarray, fs: int, mouth_at: Callable[[np.ndarray], np
         hi = edges[k + 1] if k + 1 < len(edges) else n
         window = np.ones(hi - lo)
         if k > 0:
-            window[:centre - lo] = _fade(centre - lo, centre - lo, rising=True)
+            window[:centre - lo] = fade_window(centre - lo, centre - lo, rising=True)
         if k + 1 < len(edges):
-            window[centre - lo:] = _fade(hi - centre, hi - centre, rising=False)
+            window[centre - lo:] = fade_window(hi - centre, hi - centre, rising=False)
         piece = signal[lo:hi] * window
         if np.any(piece):
             pieces.append(SubSource(path[marks[k]], lo, piece.astype(np.float32)))
@@ -253,16 +254,3 @@ def _add(out: np.ndarray, piece: np.ndarray, start: int) -> None:
 def _early_samples(size: np.ndarray, order: int, fs: int, c: float) -> int:
     """RIR samples to keep: the filter lead, the time the ISM of `order` covers completely, the cross-fade."""
     return _lead() + math.ceil((order * float(np.min(size)) / c + CROSSFADE) * fs)
-
-
-def _fade(length: int, ramp: int, rising: bool) -> np.ndarray:
-    """(length,) window: a raised-cosine ramp over its last (falling) or first (rising) `ramp` samples."""
-    w = np.ones(length)
-    ramp = min(ramp, length)
-    if ramp:
-        r = 0.5 - 0.5 * np.cos(np.pi * (np.arange(ramp) + 0.5) / ramp)
-        if rising:
-            w[:ramp] = r
-        else:
-            w[length - ramp:] = r[::-1]
-    return w

@@ -46,9 +46,11 @@ def body(person: Person, t: np.ndarray, floor_z: float) -> Body:
     k = H / 1.75
     s = np.clip(person.posture(t)[:, 0], 0.0, 1.0)
     upright = smoothstep((s - 0.8) / 0.2)  # gait and heading-from-motion only when standing
-    f, lat = _heading(person, t, upright)
+    velocity = person.position.velocity(t)
+    speed = np.linalg.norm(velocity, axis=-1)
+    f, lat = _heading(person, t, velocity, speed, upright)
     z = np.array([0.0, 0.0, 1.0])
-    walk = smoothstep(np.linalg.norm(person.position.velocity(t), axis=-1) / 0.5) * upright
+    walk = smoothstep(speed / 0.5) * upright
     phase = 2 * np.pi * person.walked(t) / STRIDE
 
     lean = _lerp(0.15, 0.02, s)
@@ -89,12 +91,12 @@ def mouth(b: Body) -> np.ndarray:
     return b.center[:, 0] + b.axes[:, 0] @ u
 
 
-def _heading(person: Person, t: np.ndarray, upright: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Forward and left unit vectors (T, 3): the yaw track, turned towards the walking direction as far
-    as the person is `upright` (T,) in [0, 1] (one sitting down may move backwards)."""
+def _heading(person: Person, t: np.ndarray, v: np.ndarray, speed: np.ndarray,
+             upright: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward and left unit vectors (T, 3): the yaw track, turned towards the walking direction `v`
+    (T, 2) m/s of `speed` (T,) as far as the person is `upright` (T,) in [0, 1] (one sitting down may
+    move backwards)."""
     yaw = person.yaw(t)[:, 0]
-    v = person.position.velocity(t)
-    speed = np.linalg.norm(v, axis=-1)
     w = (smoothstep((speed - 0.1) / 0.3) * upright)[:, None]
     d = (1 - w) * np.stack([np.cos(yaw), np.sin(yaw)], -1) + w * v / np.maximum(speed, 1e-9)[:, None]
     d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)

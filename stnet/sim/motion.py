@@ -1,4 +1,4 @@
-"""Smooth functions of time for trajectories, postures, head turns and light levels."""
+"""Smooth functions of time for trajectories, postures, head turns, light levels and fades."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from scipy.interpolate import PchipInterpolator
 
 
 @dataclass(frozen=True)
-class Track:
+class Trajectory:
     """A smooth function of time t (seconds) -> (D,) through keyframes, plus an optional sway.
 
     Between keyframes it is a monotone cubic (PCHIP): C1, and it never overshoots the keyframe values,
@@ -28,7 +28,7 @@ class Track:
         times = np.asarray(self.times, dtype=float).reshape(-1)
         values = np.asarray(self.values, dtype=float).reshape(len(times), -1)
         if len(times) == 0 or np.any(np.diff(times) <= 0):
-            raise ValueError(f"Track.times: expected at least one strictly increasing time, got {times}")
+            raise ValueError(f"Trajectory.times: expected at least one strictly increasing time, got {times}")
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
 
@@ -51,7 +51,7 @@ class Track:
         if len(self.times) == 1:
             return np.zeros((*t.shape, self.dim))
         inside = (t > self.times[0]) & (t < self.times[-1])
-        v = self._spline.derivative()(np.clip(t, self.times[0], self.times[-1]))
+        v = self._derivative(np.clip(t, self.times[0], self.times[-1]))
         return np.where(inside[..., None], v, 0.0)
 
     def _keyframed(self, t: np.ndarray) -> np.ndarray:
@@ -63,23 +63,40 @@ class Track:
     def _spline(self) -> PchipInterpolator:
         return PchipInterpolator(self.times, self.values, axis=0)
 
+    @functools.cached_property
+    def _derivative(self) -> PchipInterpolator:
+        return self._spline.derivative()
 
-def constant(value: float | np.ndarray) -> Track:
+
+def constant(value: float | np.ndarray) -> Trajectory:
     """A track that holds `value` forever."""
-    return Track(np.zeros(1), np.atleast_1d(np.asarray(value, dtype=float))[None])
+    return Trajectory(np.zeros(1), np.atleast_1d(np.asarray(value, dtype=float))[None])
 
 
-def with_sway(track: Track, rng: np.random.Generator, amplitude: float | np.ndarray,
-              freqs: tuple = (0.13, 0.31)) -> Track:
+def with_sway(track: Trajectory, rng: np.random.Generator, amplitude: float | np.ndarray,
+              freqs: tuple = (0.13, 0.31)) -> Trajectory:
     """`track` plus a slow sway of about `amplitude` (scalar or (D,)) with random phases and amplitudes."""
     amp = np.broadcast_to(np.asarray(amplitude, dtype=float), (track.dim,))
     n = len(freqs)
     f = np.asarray(freqs, dtype=float) * rng.uniform(0.8, 1.25, n)
     a = amp * rng.uniform(0.5, 1.0, (n, track.dim)) / np.sqrt(n)
-    return Track(track.times, track.values, a, f, rng.uniform(0, 2 * np.pi, n))
+    return Trajectory(track.times, track.values, a, f, rng.uniform(0, 2 * np.pi, n))
 
 
 def smoothstep(x: np.ndarray | float) -> np.ndarray:
     """0 below 0, 1 above 1, 3x^2 - 2x^3 between."""
     x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
     return x * x * (3 - 2 * x)
+
+
+def fade_window(length: int, ramp: int, rising: bool) -> np.ndarray:
+    """(length,) window of ones with a raised-cosine ramp over its first (`rising`) or last `ramp` samples."""
+    w = np.ones(length)
+    ramp = min(ramp, length)
+    if ramp:
+        r = 0.5 - 0.5 * np.cos(np.pi * (np.arange(ramp) + 0.5) / ramp)
+        if rising:
+            w[:ramp] = r
+        else:
+            w[length - ramp:] = r[::-1]
+    return w

@@ -26,13 +26,13 @@ from tqdm import tqdm
 from stnet.data.av163 import write_av163_sequence
 
 from .audio import Acoustics, simulate_audio
-from .body import body, mouth
+from .body import Body, body, mouth
 from .labels import SUFFIX as CONDITIONS_SUFFIX
 from .labels import empty_labels, format_conditions
 from .render import CameraRenderer, PersonState, exposure_at, single_threaded
 from .scenarios import make_scene
 from .scene import Scene
-from .splits import split_entries
+from .splits import scene_name, split_entries
 from .truth import ground_truth
 from .voice import mouth_opening, speech
 
@@ -48,29 +48,40 @@ AUDIO_STREAM, VIDEO_STREAM, CAMERA_STREAM = 1, 2, 3
 
 @dataclass(frozen=True)
 class VideoJob:
-    """What a worker needs to render frames: the scene, one renderer per camera, each person's mouth
-    opening at every frame (P, F) in [0, 1], the exposure time (s, 0 = no motion blur) and the noise seed."""
+    """What a worker needs to render frames: the scene, one renderer per camera, each person's body at
+    every frame number and its motion during the exposure (None without motion blur), each person's
+    mouth opening at every frame (P, F) in [0, 1], and the noise seed."""
 
     scene: Scene
     renderers: Mapping[str, CameraRenderer]
+    bodies: Sequence[Body]
+    motion: Sequence[np.ndarray | None]
     openings: np.ndarray
-    shutter: float
     seed: int
+
+    @classmethod
+    def build(cls, scene: Scene, cams: Sequence[str], openings: np.ndarray, shutter: float) -> VideoJob:
+        """Renderers for `cams`, and each person's body and exposure motion at every frame number
+        0 .. F - 1 (once for all cameras); `openings` (P, F), `shutter` the exposure in s (0: no blur)."""
+        renderers = {cam: CameraRenderer(scene.rig.cameras[cam], scene.room, _camera_gain(scene.seed, i))
+                     for i, cam in enumerate(scene.rig.cameras) if cam in cams}
+        times = np.arange(openings.shape[1]) / scene.fps
+        floor = scene.room.floor_z
+        bodies = [body(p, times, floor) for p in scene.people]
+        motion = [body(p, times + shutter / 2, floor).center - body(p, times - shutter / 2, floor).center
+                  if shutter > 0 else None for p in scene.people]
+        return cls(scene, renderers, bodies, motion, openings, scene.seed)
 
     def frames(self, cam: str, numbers: Sequence[int]) -> list[np.ndarray]:
         """Video frames (H, W, 3) uint8 of camera `cam` at frame numbers `numbers` (frame n at n / fps s)."""
         scene, renderer = self.scene, self.renderers[cam]
-        t = np.asarray(numbers, dtype=float) / scene.fps
-        floor = scene.room.floor_z
-        bodies = [body(p, t, floor) for p in scene.people]
-        motion = [body(p, t + self.shutter / 2, floor).center - body(p, t - self.shutter / 2, floor).center
-                  if self.shutter > 0 else None for p in scene.people]
-        opening = self.openings[:, np.asarray(numbers)]
+        rows = np.asarray(numbers)
+        t = rows / scene.fps
         cam_index = list(scene.rig.cameras).index(cam)
         out = []
         for k, n in enumerate(numbers):
-            people = [PersonState(b.center[k], b.axes[k], p.appearance, float(o[k]), None if m is None else m[k])
-                      for p, b, o, m in zip(scene.people, bodies, opening, motion)]
+            people = [PersonState(b.center[n], b.axes[n], p.appearance, float(o[n]), None if m is None else m[n])
+                      for p, b, o, m in zip(scene.people, self.bodies, self.openings, self.motion)]
             rng = np.random.default_rng([self.seed, VIDEO_STREAM, cam_index, int(n)])
             out.append(renderer.frame(people, exposure_at(scene.room, t[k]), rng))
         return out
@@ -115,7 +126,7 @@ def simulate(
     if unknown:
         raise ValueError(f"cameras: {unknown} not in the rig's {list(scene.rig.cameras)}")
     cams = [c for c in scene.rig.cameras if not cameras or c in cameras]
-    name = name or f"{scenario}-s{seed}"
+    name = name or scene_name(scenario, seed)
     n_frames = int(np.floor(scene.duration * scene.fps + 1e-9))
     offsets = {cam: int((video_offsets or {}).get(cam, 0)) for cam in cams}
     if any(not 0 <= o < n_frames for o in offsets.values()) or set(video_offsets or {}) - set(cams):
@@ -170,12 +181,10 @@ def _dry_speech(scene: Scene, voice: str) -> list[np.ndarray]:
 
 
 def _video_job(scene: Scene, cams: list[str], dry: list[np.ndarray], n_frames: int, shutter: float) -> VideoJob:
-    """Renderers for `cams` and each person's mouth opening at every frame, from their dry speech."""
-    renderers = {cam: CameraRenderer(scene.rig.cameras[cam], scene.room, _camera_gain(scene.seed, i))
-                 for i, cam in enumerate(scene.rig.cameras) if cam in cams}
+    """The video job of `cams`, with each person's mouth opening at every frame from their dry speech."""
     times = np.arange(n_frames) / scene.fps
     openings = np.array([mouth_opening(d, scene.fs, times) for d in dry]).reshape(-1, n_frames)
-    return VideoJob(scene, renderers, openings, shutter, scene.seed)
+    return VideoJob.build(scene, cams, openings, shutter)
 
 
 def _audio(scene: Scene, dry: list[np.ndarray], acoustics: Acoustics, pool: Executor | None,
@@ -273,7 +282,7 @@ def split_sequences(split: str, root: str | Path | None = None, **options) -> li
     sequences = []
     for part, entries in split_entries(split).items():
         for scenario, seed, duration in entries:
-            folder = base / part.split(":")[1] / f"{scenario}-s{seed}"
+            folder = base / part.split(":")[1] / scene_name(scenario, seed)
             if not folder.is_dir():
                 simulate(scenario, seed, folder.parent, duration, **options)
             sequences.append(read_av163_sequence(folder))

@@ -31,7 +31,7 @@ from .geometry import (
     ray_room,
     silhouette,
 )
-from .scene import Appearance, Box, Room
+from .scene import Appearance, OrientedBox, Room
 from .textures import EMISSIVE, FURNITURE_COLORS, person_albedo, surface_albedo
 
 LIGHT_RANGE = 2.5
@@ -328,7 +328,8 @@ def _walls(origin: np.ndarray, rays: np.ndarray, room: Room) -> _Surfaces:
     return hits
 
 
-def _furniture(origin: np.ndarray, rays: np.ndarray, pixels: np.ndarray, box: Box, hits: _Surfaces, salt: int) -> None:
+def _furniture(origin: np.ndarray, rays: np.ndarray, pixels: np.ndarray, box: OrientedBox, hits: _Surfaces,
+               salt: int) -> None:
     """Let `box` take the `pixels` (indices into rays (N, 3)) whose rays meet it before what they hit."""
     s, face = ray_box(origin, rays[pixels], box.center, box.rotation, box.half)
     closer = s < hits.depth[pixels]

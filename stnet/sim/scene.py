@@ -1,7 +1,7 @@
 """The 3D scene: a room box with a table, chairs and wall decorations, lights, and 1-3 people.
 
 World frame and units are the rig's (AV16.3: metres, z = 0 on the table plane, z up). Everything that
-moves is a `Track`, a smooth function of time, so any instant can be rendered or heard exactly.
+moves is a `Trajectory`, a smooth function of time, so any instant can be rendered or heard exactly.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 from avgeom import Rig
 
 from .activity import SpeechActivity
-from .motion import Track
+from .motion import Trajectory
 
 TABLE_HEIGHT = 0.75
 """Table top above the floor, metres (the floor is at table_z - TABLE_HEIGHT)."""
@@ -24,7 +24,7 @@ STRIDE = 1.4
 
 
 @dataclass(frozen=True)
-class Box:
+class OrientedBox:
     """An oriented box: centre (3,), rotation (3, 3) whose columns are its axes in the world, half sizes (3,)."""
 
     center: np.ndarray
@@ -50,22 +50,21 @@ class Light:
     """A point light at `position` (3,) with an intensity track (D = 1, about 0-1) and an RGB colour."""
 
     position: np.ndarray
-    intensity: Track
+    intensity: Trajectory
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)
 class Room:
-    """Room box lo/hi (3,) metres, table top height, static boxes (table, chairs), wall decorations,
+    """Room box lo/hi (3,) metres, static boxes (table, chairs), wall decorations,
     lights with an ambient level, and the colours and seed of the procedural surface textures."""
 
     lo: np.ndarray
     hi: np.ndarray
-    table_z: float
-    boxes: tuple[Box, ...]
+    boxes: tuple[OrientedBox, ...]
     decorations: tuple[Decoration, ...]
     lights: tuple[Light, ...]
-    ambient: Track
+    ambient: Trajectory
     wall_color: tuple[float, float, float]
     floor_color: tuple[float, float, float]
     texture_seed: int
@@ -110,11 +109,11 @@ class Person:
     id: str
     height: float
     appearance: Appearance
-    position: Track
-    posture: Track
-    yaw: Track
-    head_yaw: Track
-    head_pitch: Track
+    position: Trajectory
+    posture: Trajectory
+    yaw: Trajectory
+    head_yaw: Trajectory
+    head_pitch: Trajectory
     speech: SpeechActivity
     f0: float
     voice_seed: int = 0
@@ -133,9 +132,70 @@ class Person:
         return grid, dist
 
 
+Window = tuple[float, float, float]
+"""A time window [start, end) seconds with a value (what the value means depends on the effect)."""
+
+
+@dataclass(frozen=True)
+class MovingBox:
+    """An oriented box that moves: its centre follows `center` (D = 3, world metres); `rotation` (3, 3)
+    and `half` sizes (3,) as in `OrientedBox`; a flat RGB `color`."""
+
+    center: Trajectory
+    rotation: np.ndarray
+    half: np.ndarray
+    color: tuple[float, float, float]
+
+    def at(self, t: float) -> OrientedBox:
+        return OrientedBox(self.center(t), self.rotation, self.half, "panel")
+
+
+@dataclass(frozen=True)
+class Interferer:
+    """A loudspeaker or fan at `position` (3,) world metres playing `kind` ("music", "speech" or "fan")
+    in `windows` (level: dB above the talkers' speech level, SPEECH_RMS at 1 m)."""
+
+    position: np.ndarray
+    kind: str
+    windows: tuple[Window, ...]
+    seed: int
+
+
+@dataclass(frozen=True)
+class Effects:
+    """What conditions add to a scene (all empty by default: a plain scene).
+
+    light: windows of a light level (fraction of the normal lighting, lamps and ambient alike);
+    shake: windows of per-frame camera jitter (RMS rotation angle, radians), drawn per (camera, frame);
+    blur: windows of camera motion blur (blur length in pixels), direction drawn per (camera, frame);
+    occluders: objects moving through the room; interferer: a directional noise source; noise: windows
+    of diffuse noise (SNR in dB against the speech); rt60: reverberation time (s) that replaces the
+    setting; target: the person most conditions aim at; look_alike: persons dressed alike."""
+
+    light: tuple[Window, ...] = ()
+    shake: tuple[Window, ...] = ()
+    blur: tuple[Window, ...] = ()
+    occluders: tuple[MovingBox, ...] = ()
+    interferer: Interferer | None = None
+    noise: tuple[Window, ...] = ()
+    rt60: float | None = None
+    target: str = "person1"
+    look_alike: tuple[str, ...] = ()
+
+
+def window_value(windows: tuple[Window, ...], t: np.ndarray | float, default: float) -> np.ndarray:
+    """The value of the window holding each time `t` (...) s (the last one listed wins), else `default`."""
+    t = np.asarray(t, dtype=float)
+    out = np.full(t.shape, float(default))
+    for start, end, value in windows:
+        out[(t >= start) & (t < end)] = value
+    return out
+
+
 @dataclass(frozen=True)
 class Scene:
-    """A scene to render and hear: rig, room, people, duration (s), the scenario's name and seed."""
+    """A scene to render and hear: rig, room, people, duration (s), the scenario's name and seed, and
+    the conditions applied (names) with their effects."""
 
     rig: Rig
     room: Room
@@ -143,6 +203,8 @@ class Scene:
     duration: float
     scenario: str
     seed: int
+    conditions: tuple[str, ...] = ()
+    effects: Effects = Effects()
 
     @property
     def fps(self) -> float:
@@ -154,12 +216,15 @@ class Scene:
 
 
 def room_box_for(rig: Rig, height: float = 2.4) -> tuple[np.ndarray, np.ndarray, float]:
-    """(lo, hi, table_z) of a room for `rig`: the rig's room box in x, y, grown to hold every camera
-    0.1 m inside, from the floor (TABLE_HEIGHT below the mics' mean height, where the table top is)
-    up to `height` metres above it (or higher if a camera needs it)."""
-    lo, hi = (b.numpy().astype(float) for b in rig.room)
-    centres = np.stack([c.center.detach().numpy() for c in rig.cameras.values()])
+    """(lo, hi, table_z) of a room for `rig`: the rig's own room (`rig.room_box`, from its rig file) when
+    it states one; otherwise the rig's source box in x, y, grown to hold every camera 0.1 m inside, from
+    the floor (TABLE_HEIGHT below the mics' mean height, where the table top is) up to `height` metres
+    above it (or higher if a camera needs it)."""
     table_z = float(rig.mics.positions[:, 2].mean())
+    if rig.room_box is not None:
+        return rig.room_box[0].numpy().astype(float), rig.room_box[1].numpy().astype(float), table_z
+    lo, hi = (b.numpy().astype(float) for b in rig.source_box)
+    centres = np.stack([c.center.detach().numpy() for c in rig.cameras.values()])
     floor = table_z - TABLE_HEIGHT
     lo = np.array([min(lo[0], centres[:, 0].min() - 0.1), min(lo[1], centres[:, 1].min() - 0.1), floor])
     top = max(floor + height, centres[:, 2].max() + 0.1)

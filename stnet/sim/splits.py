@@ -23,6 +23,11 @@ SPLITS: dict[str, tuple[tuple[str, int, float], ...]] = {
 """Split name -> its scenes."""
 
 
+def scene_name(scenario: str, seed: int) -> str:
+    """The folder name of a simulated scene: `<scenario>-s<seed>`."""
+    return f"{scenario}-s{seed}"
+
+
 def split_entries(name: str) -> dict[str, tuple[tuple[str, int, float], ...]]:
     """The parts of split `name`: "av16.3-sim:train", "av16.3-sim:test", or "av16.3-sim" for both."""
     parts = {k: v for k, v in SPLITS.items() if k == name or k.split(":")[0] == name}

@@ -11,8 +11,8 @@ from avgeom import Rig
 
 from .activity import SpeechActivity
 from .body import SEAT_HEIGHT
-from .motion import Track, constant, with_sway
-from .scene import Appearance, Box, Decoration, Light, Person, Room, room_box_for, yaw_rotation
+from .motion import Trajectory, constant, with_sway
+from .scene import Appearance, Decoration, Light, OrientedBox, Person, Room, room_box_for, yaw_rotation
 
 TABLE_HALF = (0.55, 1.25)
 """Table half sizes along x and y (m), centred on the microphones."""
@@ -55,12 +55,12 @@ def furnished_room(rig: Rig, rng: np.random.Generator, chairs: list[Chair], dura
     lo, hi, table_z = room_box_for(rig)
     floor = lo[2]
     cx, cy = (float(v) for v in rig.mics.positions[:, :2].mean(0))
-    boxes = [Box(np.array([cx, cy, table_z - 0.02]), np.eye(3), np.array([*TABLE_HALF, 0.02]), "table")]
+    boxes = [OrientedBox(np.array([cx, cy, table_z - 0.02]), np.eye(3), np.array([*TABLE_HALF, 0.02]), "table")]
     leg_h = (table_z - 0.04 - floor) / 2
     for sx in (-1, 1):
         for sy in (-1, 1):
             centre = [cx + sx * (TABLE_HALF[0] - 0.06), cy + sy * (TABLE_HALF[1] - 0.06), floor + leg_h]
-            boxes.append(Box(np.array(centre), np.eye(3), np.array([0.03, 0.03, leg_h]), "table"))
+            boxes.append(OrientedBox(np.array(centre), np.eye(3), np.array([0.03, 0.03, leg_h]), "table"))
     for chair in chairs:
         boxes.extend(_chair_boxes(chair, floor))
     horizon = duration + 3.0
@@ -69,18 +69,18 @@ def furnished_room(rig: Rig, rng: np.random.Generator, chairs: list[Chair], dura
     ambient = with_sway(_drift(rng, 0.4, 0.06, horizon), rng, 0.02)
     wall = tuple(rng.uniform([0.78, 0.76, 0.7], [0.92, 0.9, 0.9]))
     carpet = tuple(rng.uniform([0.25, 0.25, 0.28], [0.45, 0.42, 0.5]))
-    return Room(lo, hi, table_z, tuple(boxes), decorations, lamps, ambient, wall, carpet, int(rng.integers(1 << 30)))
+    return Room(lo, hi, tuple(boxes), decorations, lamps, ambient, wall, carpet, int(rng.integers(1 << 30)))
 
 
-def _chair_boxes(chair: Chair, floor: float) -> list[Box]:
+def _chair_boxes(chair: Chair, floor: float) -> list[OrientedBox]:
     R = yaw_rotation(chair.yaw)
     f = np.array([*chair.forward, 0.0])
     base = np.array([chair.x, chair.y, floor])
     up = np.array([0.0, 0.0, 1.0])
     leg = (SEAT_HEIGHT - 0.08) / 2
-    return [Box(base + (SEAT_HEIGHT - 0.05) * up, R, np.array([0.22, 0.22, 0.03]), "chair"),
-            Box(base - 0.2 * f + (SEAT_HEIGHT + 0.22) * up, R, np.array([0.025, 0.21, 0.2]), "chair"),
-            Box(base + leg * up, R, np.array([0.03, 0.03, leg]), "chair")]
+    return [OrientedBox(base + (SEAT_HEIGHT - 0.05) * up, R, np.array([0.22, 0.22, 0.03]), "chair"),
+            OrientedBox(base - 0.2 * f + (SEAT_HEIGHT + 0.22) * up, R, np.array([0.025, 0.21, 0.2]), "chair"),
+            OrientedBox(base + leg * up, R, np.array([0.03, 0.03, leg]), "chair")]
 
 
 def _decorations(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> tuple[Decoration, ...]:
@@ -111,7 +111,7 @@ def _lamps(rng: np.random.Generator, hi: np.ndarray, cy: float, horizon: float) 
     return tuple(lamps)
 
 
-def _drift(rng: np.random.Generator, level: float, jitter: float, horizon: float, dim: bool = False) -> Track:
+def _drift(rng: np.random.Generator, level: float, jitter: float, horizon: float, dim: bool = False) -> Trajectory:
     """A level that drifts by about `jitter` (relative) every 3-4 s up to `horizon` s; with `dim`, it may
     also dim to 40 % for a few seconds now and then (a lamp switched, a cloud)."""
     times = np.arange(0.0, horizon, 3.0) + rng.uniform(0, 1.0, int(np.ceil(horizon / 3.0)))
@@ -120,7 +120,7 @@ def _drift(rng: np.random.Generator, level: float, jitter: float, horizon: float
     if dim:
         for k in np.flatnonzero(rng.random(len(times)) < 0.06):
             values[k] *= 0.4
-    return Track(times, values[:, None])
+    return Trajectory(times, values[:, None])
 
 
 def random_looks(rng: np.random.Generator, n: int) -> list[Appearance]:
@@ -200,7 +200,7 @@ class Itinerary:
         self._key()
         return self
 
-    def tracks(self, rng: np.random.Generator) -> tuple[Track, Track, Track]:
+    def tracks(self, rng: np.random.Generator) -> tuple[Trajectory, Trajectory, Trajectory]:
         """(position, posture, yaw) tracks, with a small sway of the position."""
         k = self.keys
         pos = _track(k["pos"])
@@ -220,8 +220,8 @@ class Itinerary:
         return float(self.facing + (angle - self.facing + np.pi) % (2 * np.pi) - np.pi)
 
 
-def _track(entries: list[tuple[float, np.ndarray]]) -> Track:
-    return Track(np.array([e[0] for e in entries]), np.stack([e[1] for e in entries]))
+def _track(entries: list[tuple[float, np.ndarray]]) -> Trajectory:
+    return Trajectory(np.array([e[0] for e in entries]), np.stack([e[1] for e in entries]))
 
 
 def seated(chair: Chair) -> Itinerary:
@@ -230,7 +230,7 @@ def seated(chair: Chair) -> Itinerary:
 
 
 def glances(rng: np.random.Generator, duration: float, spread: float, every: tuple[float, float] = (1.5, 4.0),
-            turn_away: float = 0.15) -> Track:
+            turn_away: float = 0.15) -> Trajectory:
     """Head yaw (relative to the body) turning to a new direction within ±`spread` rad every `every`
     seconds; with probability `turn_away` a turn goes to ±1.5 rad, showing the side of the head."""
     times, values, t = [0.0], [0.0], 0.0
@@ -240,7 +240,7 @@ def glances(rng: np.random.Generator, duration: float, spread: float, every: tup
         target = rng.choice([-1.5, 1.5]) if rng.random() < turn_away else rng.uniform(-spread, spread)
         times += [t, t + hold]
         values += [float(target), float(target)]
-    return Track(np.array(times), np.array(values)[:, None])
+    return Trajectory(np.array(times), np.array(values)[:, None])
 
 
 def make_person(rng: np.random.Generator, index: int, look: Appearance, route: Itinerary, duration: float,

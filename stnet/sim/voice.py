@@ -15,6 +15,7 @@ import soundfile as sf
 from scipy.signal import butter, resample_poly, sosfilt
 
 from .activity import SpeechActivity
+from .motion import fade_window
 
 SPEECH_RMS = 0.1
 """RMS of the dry speech over its talk spurts (the level at 1 m in pyroomacoustics' 1/r convention)."""
@@ -75,12 +76,7 @@ def resample(x: np.ndarray, fs_in: int, fs_out: int) -> np.ndarray:
 def _faded(x: np.ndarray, fade: int = 160) -> np.ndarray:
     """`x` with raised-cosine fade-in and fade-out of `fade` samples (no clicks at spurt edges)."""
     k = min(fade, len(x) // 2)
-    if k:
-        ramp = 0.5 - 0.5 * np.cos(np.pi * (np.arange(k) + 0.5) / k)
-        x = x.copy()
-        x[:k] *= ramp
-        x[-k:] *= ramp[::-1]
-    return x
+    return x * fade_window(len(x), k, rising=True) * fade_window(len(x), k, rising=False) if k else x
 
 
 # --- procedural voice ---------------------------------------------------------------------------------------

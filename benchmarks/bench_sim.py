@@ -1,4 +1,4 @@
-"""Speed of the scene generator: `python -m stnet.sim.benchmark [--full]`.
+"""Speed of the scene generator: `python benchmarks/bench_sim.py [--full]`.
 
 Prints CPU time (robust on a shared machine, unlike wall time) per camera frame and per second of
 audio, and with --full the end-to-end time of the issue's target scene (20 s, 2 people walking,
@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from .audio import Acoustics
-from .pipeline import _audio, _dry_speech, _video_job, simulate
-from .render import single_threaded
-from .scenarios import make_scene
+from stnet.sim.audio import Acoustics
+from stnet.sim.pipeline import _audio, _dry_speech, _video_job, simulate
+from stnet.sim.render import single_threaded
+from stnet.sim.scenarios import make_scene
 
 
 def render_speed(scenario: str, frames: int = 50) -> dict[str, float]:
