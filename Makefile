@@ -1,5 +1,7 @@
-# `make test` and `make demo` create .venv on first use. torch comes pinned (requirements.txt): the
+# `make test` and `make demo` create .venv on first use. torch comes pinned first (requirements.txt): the
 # project's machines carry a local CPU build of torch 2.13.0; an unpinned torch would pull CUDA wheels.
+# Everything else comes from pyproject.toml: the geometry library's four dependencies, and the extras
+# stnet (the tracker), test and docs.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -11,7 +13,7 @@ $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -r requirements.txt
-	$(BIN)/pip install -q --no-deps -e .
+	$(BIN)/pip install -q -e ".[stnet,test,docs]"
 	touch $(STAMP)
 
 test: $(STAMP)

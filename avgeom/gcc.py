@@ -25,7 +25,7 @@ from typing import Any
 import torch
 
 from ._convert import as_tensor, returns_input_kind
-from .tdoa import checked_pairs
+from .mics import checked_pairs
 
 
 @returns_input_kind

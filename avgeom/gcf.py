@@ -21,6 +21,7 @@ from typing import Any
 
 import torch
 
+from ._checks import check_rate
 from ._convert import as_tensor, returns_input_kind
 from .tdoa import SPEED_OF_SOUND, LagTable, tdoa
 
@@ -149,7 +150,7 @@ def gcf_at(
     gcc: Any,
     points: Any,
     mic_positions: Any,
-    fs: float,
+    lag_rate: float,
     pairs: Any = None,
     c: float = SPEED_OF_SOUND,
     kernel: str = "cubic",
@@ -157,13 +158,14 @@ def gcf_at(
     """GCF of GCC frames (T, P, L) at the exact delays of `points` (..., 3) -> (T, ...), differentiable
     with respect to the points and the microphone positions (M, 3).
 
-    `fs` is the GCC's lag rate in Hz: the sample rate times `gcc_phat`'s `upsample`; the zero lag is the
-    middle of the L lags. See `gcf_fractional` for `kernel`.
+    `lag_rate` is the rate of the GCC's lag axis in Hz: the sample rate times `gcc_phat`'s `upsample`;
+    the zero lag is the middle of the L lags. See `gcf_fractional` for `kernel`.
     """
     g = as_tensor(gcc, "gcc")
     if g.ndim != 3 or g.shape[-1] % 2 == 0:
         raise ValueError(f"gcc: expected shape (T, P, 2 max_lag + 1), got {tuple(g.shape)}")
-    return gcf_fractional(g, tdoa(points, mic_positions, pairs, c) * fs + (g.shape[-1] - 1) / 2, kernel)
+    lag_rate = check_rate(lag_rate, "lag_rate")
+    return gcf_fractional(g, tdoa(points, mic_positions, pairs, c) * lag_rate + (g.shape[-1] - 1) / 2, kernel)
 
 
 def _taps(x: torch.Tensor, width: int, kernel: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -187,7 +189,7 @@ def _taps(x: torch.Tensor, width: int, kernel: str) -> tuple[torch.Tensor, torch
 def _checked_index(lag_index: Any, width: int) -> torch.Tensor:
     """Integer GCC lag-axis indices in [0, width) as int64; a `LagTable` is checked against `width`."""
     if isinstance(lag_index, LagTable):
-        lag_index.check(lag_index.fs, width)
+        lag_index.check(lag_index.lag_rate, width)
         lag_index = lag_index.index
     idx = torch.as_tensor(lag_index)
     if idx.dtype.is_floating_point or idx.is_complex() or idx.dtype == torch.bool or idx.ndim == 0:

@@ -11,6 +11,8 @@ from typing import Any
 
 import torch
 
+from ._convert import as_tensor, returns_input_kind
+
 
 def image_grid(width: int, height: int, step: float = 3.0) -> torch.Tensor:
     """Grid over the whole image, ends inclusive: u = linspace(0, W - 1, W // step), likewise v.
@@ -51,3 +53,18 @@ def room_grid(lo: Any, hi: Any, step: float = 0.1) -> torch.Tensor:
         n = max(1, math.ceil((b - a) / step - 1e-9))  # (n - 1) step < b - a: a margin on both sides
         axes.append(a + (b - a - (n - 1) * step) / 2 + step * torch.arange(n, dtype=torch.float64))
     return torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1)
+
+
+@returns_input_kind
+def room_mask(points: Any, box: tuple[Any, Any]) -> torch.Tensor:
+    """True for points (..., 3) strictly inside the box (lo (3,), hi (3,)) metres."""
+    p = as_tensor(points, "points")
+    lo, hi = (as_tensor(b, "box", p.dtype) for b in box)
+    return ((p > lo) & (p < hi)).all(dim=-1)
+
+
+def depth_list(base: float, step: float, count: int = 9) -> torch.Tensor:
+    """Depths base + step k, k = 0 ... count - 1: (count,) float64 metres."""
+    if not (base > 0 and step > 0 and count >= 1):
+        raise ValueError(f"base, step, count: expected > 0, > 0, >= 1, got {base}, {step}, {count}")
+    return base + step * torch.arange(count, dtype=torch.float64)

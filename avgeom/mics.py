@@ -16,6 +16,26 @@ def all_pairs(num_mics: int) -> torch.Tensor:
     return torch.combinations(torch.arange(num_mics), r=2)
 
 
+def checked_pairs(pairs: Any, num_mics: int) -> torch.Tensor:
+    """Pairs (P, 2) int64 of two distinct mic indices in [0, num_mics); all i < j when `pairs` is None.
+
+    The one pair check of the library: a ValueError names `pairs` for float, empty, out-of-range or
+    (i, i) pairs (a mic paired with itself has no delay to measure).
+    """
+    if pairs is None:
+        return all_pairs(num_mics)
+    p = torch.as_tensor(pairs)
+    if p.dtype.is_floating_point or p.is_complex() or p.dtype == torch.bool or p.ndim != 2 or p.shape[1] != 2 \
+            or p.shape[0] == 0:
+        raise ValueError(f"pairs: expected integer indices of shape (P, 2), got {p.dtype} {tuple(p.shape)}")
+    p = p.to(torch.int64)
+    if (p < 0).any() or (p >= num_mics).any():
+        raise ValueError(f"pairs: mic index out of range for {num_mics} microphones (channels)")
+    if (p[:, 0] == p[:, 1]).any():
+        raise ValueError("pairs: a pair (i, i) pairs a microphone with itself; expected two distinct mics")
+    return p
+
+
 class MicArray:
     """Microphone positions (M, 3) in world metres and the pairs (P, 2) used; all pairs by default."""
 
@@ -26,15 +46,7 @@ class MicArray:
         if not torch.isfinite(pos).all():
             raise ValueError("positions: contains NaN or infinite values")
         self.positions = pos
-        if pairs is None:
-            self.pairs = all_pairs(pos.shape[0])
-        else:
-            p = torch.as_tensor(pairs).to(torch.int64)
-            if p.ndim != 2 or p.shape[1] != 2:
-                raise ValueError(f"pairs: expected shape (P, 2), got {tuple(p.shape)}")
-            if (p < 0).any() or (p >= pos.shape[0]).any() or (p[:, 0] == p[:, 1]).any():
-                raise ValueError(f"pairs: expected distinct mic indices in [0, {pos.shape[0]})")
-            self.pairs = p
+        self.pairs = checked_pairs(pairs, pos.shape[0])
 
     def __len__(self) -> int:
         return self.positions.shape[0]

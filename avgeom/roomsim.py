@@ -2,7 +2,8 @@
 
 Positions are in the rig's world frame (metres); the room is the box (lo, hi) in that frame, so the
 simulator's own frame (a corner at the origin) never leaks out. Used by the acoustic tests and benchmarks
-and usable for synthetic data.
+and usable for synthetic data. Needs pyroomacoustics (``pip install pyroomacoustics``, or the `sim`
+extra), imported only when `simulate` is called.
 """
 
 from __future__ import annotations
@@ -11,13 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ._checks import check_rate
 from .tdoa import SPEED_OF_SOUND
-
-AV163_SHOEBOX = ((-1.8, -7.2, -0.75), (1.8, 2.121, 1.65))
-"""An AV16.3-sized room, world metres: 3.6 x 9.321 x 2.4 m, the rig's room box in x and y grown to hold
-the three cameras 0.1 m inside, its floor 0.75 m below the table top (z = 0). The corpus gives no wall
-positions; this box is our assumption, and the scene simulator builds the same one for the AV16.3 rig
-(`stnet.sim.scene.room_box_for`; a test keeps the two equal)."""
 
 MAX_ORDER = 40
 """Cap on the image-source order for reverberant rooms (inverse Sabine asks up to ~60 at RT60 0.6 s)."""
@@ -28,13 +24,16 @@ def simulate(
     source: Any,
     mic_positions: Any,
     fs: float,
-    room: tuple[Any, Any] = AV163_SHOEBOX,
+    room: tuple[Any, Any] | None = None,
     rt60: float = 0.0,
     snr_db: float | None = None,
     seed: int = 0,
     c: float = SPEED_OF_SOUND,
 ) -> np.ndarray:
     """Signals (M, S) float32 heard by mics (M, 3) from `signal` (S,) played at `source` (3,).
+
+    `room` (lo (3,), hi (3,)) world metres: the shoebox's walls; None is the AV16.3 rig's room
+    (`load_rig("av16.3").room_box`, 3.6 x 9.321 x 2.4 m).
 
     `rt60` 0 is anechoic (direct path only); otherwise wall absorption and image-source order come from
     Sabine's formula (order capped at `MAX_ORDER`). `snr_db` adds independent white Gaussian noise to each
@@ -43,8 +42,17 @@ def simulate(
     up to the simulator's fractional-delay filters. The output keeps the simulator's
     constant delay of its fractional-delay filters (the same on every channel) and is cut to S samples.
     """
-    import pyroomacoustics as pra  # imported here: only simulations need it
+    try:
+        import pyroomacoustics as pra  # imported here: only simulations need it
+    except ImportError:
+        raise ImportError("avgeom.roomsim.simulate needs pyroomacoustics: pip install pyroomacoustics") from None
+    check_rate(fs, "fs")
+    check_rate(c, "c")
+    if room is None:
+        from .rig import load_rig
 
+        room = load_rig("av16.3").room_box
+        assert room is not None
     lo, hi = (np.asarray(b, dtype=np.float64) for b in room)
     src = np.asarray(source, dtype=np.float64).reshape(3)
     mics = np.asarray(mic_positions, dtype=np.float64)

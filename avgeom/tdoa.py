@@ -2,6 +2,10 @@
 
 tau_ij(p) = (|p - m_i| - |p - m_j|) / c seconds: positive when the source is farther from mic i, where
 the GCC-PHAT of pair (i, j) peaks at lag +tau_ij * fs samples (see `gcc_phat`).
+
+Rates: `fs` is always the audio sample rate; `lag_rate` is the rate of a GCC's lag axis, fs times
+`gcc_phat`'s `upsample` (equal to fs without upsampling). Lag tables and fractional GCF look-ups are at the
+lag rate.
 """
 
 from __future__ import annotations
@@ -12,8 +16,9 @@ from typing import Any
 
 import torch
 
+from ._checks import check_rate
 from ._convert import as_tensor, returns_input_kind
-from .mics import all_pairs
+from .mics import checked_pairs
 
 SPEED_OF_SOUND = 340.0
 """Speed of sound in m/s, the paper's value; every function takes `c` as a parameter."""
@@ -29,6 +34,7 @@ def tdoa(points: Any, mic_positions: Any, pairs: Any = None, c: float = SPEED_OF
     `mic_positions` (M, 3) metres; `pairs` defaults to all i < j. Differentiable with respect to both
     the points and the microphone positions (except at a microphone, where a distance has no gradient).
     """
+    c = check_rate(c, "c")
     X = as_tensor(points, "points")
     m = as_tensor(mic_positions, "mic_positions")
     if X.ndim == 0 or X.shape[-1] != 3:
@@ -58,11 +64,12 @@ def path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tens
     return out.reshape(*points.shape[:-1], pairs.shape[0])
 
 
-def max_lag_samples(mic_positions: Any, pairs: Any, fs: float, c: float = SPEED_OF_SOUND) -> int:
-    """Largest |rint(tau * fs)| the geometry allows: ceil(max |m_i - m_j| * fs / c) samples.
+def max_lag_samples(mic_positions: Any, fs: float, pairs: Any = None, c: float = SPEED_OF_SOUND) -> int:
+    """Largest |rint(tau * fs)| the geometry allows: ceil(max |m_i - m_j| * fs / c) samples at `fs` Hz.
 
-    `pairs` None means all pairs. AV16.3 (1.0 m largest spacing, 16 kHz, 340 m/s): 48.
+    `pairs` defaults to all i < j. AV16.3 (1.0 m largest spacing, 16 kHz, 340 m/s): 48.
     """
+    fs, c = check_rate(fs, "fs"), check_rate(c, "c")
     m = _check_mics(as_tensor(mic_positions, "mic_positions", torch.float64))
     i, j = checked_pairs(pairs, m.shape[0]).unbind(-1)
     spacing = float((m[i] - m[j]).norm(dim=-1).max())
@@ -71,11 +78,12 @@ def max_lag_samples(mic_positions: Any, pairs: Any, fs: float, c: float = SPEED_
 
 @dataclass(frozen=True)
 class LagTable:
-    """Integer TDOAs ``rint(tau * fs)`` (..., P) int64 samples for GCC frames at `fs` Hz keeping
-    lags -max_lag ... +max_lag; `index` is the position on the GCC lag axis (lag + max_lag)."""
+    """Integer TDOAs ``rint(tau * lag_rate)`` (..., P) int64 lags for GCC frames whose lag axis runs at
+    `lag_rate` Hz keeping lags -max_lag ... +max_lag; `index` is the position on the GCC lag axis
+    (lag + max_lag)."""
 
     lags: torch.Tensor
-    fs: float
+    lag_rate: float
     max_lag: int
 
     @property
@@ -83,11 +91,11 @@ class LagTable:
         """GCC lag-axis indices (..., P) int64, in [0, 2 max_lag]."""
         return self.lags + self.max_lag
 
-    def check(self, fs: float, width: int | None = None) -> None:
-        """Raise ValueError unless this table fits GCC frames at `fs` Hz of `width` lags."""
-        if abs(fs - self.fs) > 1e-9 * self.fs:
-            raise ValueError(
-                f"fs: this lag table was built for {self.fs:g} Hz audio, not {fs:g} Hz; build one per sample rate")
+    def check(self, lag_rate: float, width: int | None = None) -> None:
+        """Raise ValueError unless this table fits GCC frames at `lag_rate` Hz of `width` lags."""
+        if abs(lag_rate - self.lag_rate) > 1e-9 * self.lag_rate:
+            raise ValueError(f"lag_rate: this lag table was built for a {self.lag_rate:g} Hz lag rate, not "
+                             f"{lag_rate:g} Hz; build one per lag rate")
         if width is not None and width != 2 * self.max_lag + 1:
             raise ValueError(
                 f"gcc: expected {2 * self.max_lag + 1} lags (max_lag {self.max_lag} of the lag table), got {width}")
@@ -96,27 +104,30 @@ class LagTable:
 def lag_table(
     points: Any,
     mic_positions: Any,
-    fs: float,
+    lag_rate: float,
     pairs: Any = None,
     c: float = SPEED_OF_SOUND,
     max_lag: int | None = None,
 ) -> LagTable:
-    """Integer lags rint(tau * fs) of `points` (..., 3) for GCC frames at `fs` Hz, rounding half to even
-    as numpy's rint (the reference's rint(tau fs + 640) agrees, 640 being even).
+    """Integer lags rint(tau * lag_rate) of `points` (..., 3) for GCC frames whose lag axis runs at
+    `lag_rate` Hz, rounding half to even as numpy's rint (the reference's rint(tau fs + 640) agrees, 640
+    being even).
 
-    `max_lag` defaults to `max_lag_samples`; a smaller one raises if a lag exceeds it.
+    `max_lag` (lags at `lag_rate`) defaults to `max_lag_samples` at `lag_rate`; a smaller one raises if a
+    lag exceeds it.
     """
+    lag_rate, c = check_rate(lag_rate, "lag_rate"), check_rate(c, "c")
     X = as_tensor(points, "points", torch.float64)
     m = as_tensor(mic_positions, "mic_positions", torch.float64)
     if not torch.isfinite(X).all():
         raise ValueError("points: contains NaN or infinite values (e.g. pixels the camera cannot image)")
     pairs = checked_pairs(pairs, _check_mics(m).shape[0])
-    bound = max_lag_samples(m, pairs, fs, c)
+    bound = max_lag_samples(m, lag_rate, pairs, c)
     max_lag = bound if max_lag is None else max_lag
-    lags = rounded_path_differences(X, m, pairs, fs / c)
+    lags = rounded_path_differences(X, m, pairs, lag_rate / c)
     if max_lag < bound and lags.numel() and int(lags.abs().max()) > max_lag:
         raise ValueError(f"max_lag: {max_lag} samples is less than the largest lag {int(lags.abs().max())}")
-    return LagTable(lags, float(fs), int(max_lag))
+    return LagTable(lags, lag_rate, int(max_lag))
 
 
 def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
@@ -127,17 +138,6 @@ def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: to
     return out.to(torch.int64).reshape(*points.shape[:-1], pairs.shape[0])
 
 
-def checked_pairs(pairs: Any, num_mics: int) -> torch.Tensor:
-    """Pairs (P, 2) int64 with indices in [0, num_mics); all i < j when `pairs` is None."""
-    if pairs is None:
-        return all_pairs(num_mics)
-    p = torch.as_tensor(pairs)
-    if p.dtype.is_floating_point or p.is_complex() or p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
-        raise ValueError(f"pairs: expected integer indices of shape (P, 2), got {p.dtype} {tuple(p.shape)}")
-    p = p.to(torch.int64)
-    if (p < 0).any() or (p >= num_mics).any():
-        raise ValueError(f"pairs: mic index out of range for {num_mics} microphones (channels)")
-    return p
 
 
 def _check_mics(m: torch.Tensor) -> torch.Tensor:

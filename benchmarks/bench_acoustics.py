@@ -32,11 +32,18 @@ from _reference import (
 from _timing import run_times
 
 import avgeom
-from avgeom.framing import Framing
-from avgeom.gcc import gcc_phat
-from avgeom.gcf import GCFOperator
-from avgeom.grids import box_grid, image_grid
-from avgeom.maps import AcousticSetup, GCCStream, MapGrid, StGCFStream, av163_depths, vggcf
+from avgeom import (
+    AcousticSetup,
+    Framing,
+    GCCStream,
+    GCFOperator,
+    MapGrid,
+    StGCFStream,
+    box_grid,
+    gcc_phat,
+    image_grid,
+    vggcf,
+)
 from avgeom.roomsim import simulate
 
 FACE = (190.0, 105.0, 25.0, 30.0)
@@ -77,7 +84,7 @@ def main() -> None:
 
     rig = avgeom.load_rig("av16.3")
     cam = rig.cameras["cam1"]
-    depths = av163_depths("seq24", "cam1")
+    depths = rig.depths("seq24", "cam1")
     setup = AcousticSetup.from_rig(rig)
     mics, pairs = setup.mic_positions.numpy(), setup.pairs.numpy()
     framing = Framing.from_seconds(rig.fs)

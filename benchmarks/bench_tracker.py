@@ -20,10 +20,10 @@ import torch
 from _timing import run_times
 
 import avgeom
-from avgeom.maps import av163_depths, vggcf
+from avgeom import vggcf
 from stnet.model import STNet
 from stnet.model.stnet import TemplateFeatures
-from stnet.tracker import GRID_STEP, StreamingTracker, TrackerConfig
+from stnet.tracker import StreamingTracker, TrackerConfig
 
 FPS, CAM = 25.0, "cam1"
 
@@ -45,7 +45,7 @@ def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: s
     images = _frames(warmup + frames, rng)
     fs, offset = rig.fs, 0.4
     audio = (0.1 * rng.standard_normal((16, int(fs * (offset + (warmup + frames) / FPS + 0.1))))).astype(np.float32)
-    depths = av163_depths("seq08", CAM)
+    depths = rig.depths("seq08", CAM)
     tracker = StreamingTracker(model, rig, CAM, depths, TrackerConfig(update_reset=update_reset))  # type: ignore[arg-type]
     for s, box in zip(("p1", "p2"), ((120, 100, 30, 30), (220, 140, 30, 30)), strict=False):
         if len(tracker.speakers) < speakers:
@@ -64,7 +64,7 @@ def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: s
     gcc = tracker._gcc_window(t)[0]
     search = (120.0, 80.0, 120.0, 120.0)
     vg = run_times(lambda: [vggcf(gcc, tracker.camera, tracker.audio.setup, depths, (150, 110, 35, 35), search,
-                               tracker.selection, GRID_STEP) for _ in range(speakers)], frames)
+                               tracker.selection, tracker.grid_step) for _ in range(speakers)], frames)
     crops = torch.rand(speakers, 3, 120, 120) * 255
     gcf = torch.rand(speakers, 3, 40, 40) * 0.3
     with model.inference():

@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the sh
 from _signals import sources_in_view
 
 import avgeom
+from avgeom import AcousticSetup, GCCStream, MapGrid, StGCFStream
 from avgeom.grids import image_grid
-from avgeom.maps import AcousticSetup, GCCStream, MapGrid, StGCFStream, av163_depths
 from avgeom.roomsim import simulate
 
 TEXT = "Please sit down at the table. The meeting starts in five minutes, so let us begin with the budget."
@@ -96,9 +96,9 @@ def main() -> None:
     measured = {}
     t0 = time.perf_counter()
     for camera, cam in rig.cameras.items():
-        depths = av163_depths("seq24", camera)
+        depths = rig.depths("seq24", camera)
         grid = MapGrid(cam, image_grid(cam.width, cam.height), depths, setup)
-        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.room, args.sources, seed=11, margin=30,
+        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.source_box, args.sources, seed=11, margin=30,
                                                         between=True)):
             for rt60 in RT60S:
                 x = simulate(speech, p, setup.mic_positions.numpy(), rig.fs, rt60=rt60, snr_db=20, seed=n,

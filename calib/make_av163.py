@@ -1,10 +1,13 @@
-"""Write the AV16.3 calibration folder from the corpus figures in `calibration.json`.
+"""Write the AV16.3 calibration folder from the corpus figures in `calibration.json` (a tool of the
+repository; it is not installed).
 
-    python -m calib.make_av163 path/to/calibration.json calib/av163
+    python calib/make_av163.py path/to/calibration.json calib/av163
 
 writes `cam<c>.rad`, `camera<c>.Pmat.cal`, `rigid010203.mat`, `gt.mat` (field `mic_pos`: the nominal
-geometry) and `rig.json` (image size, rates, room bounds, microphone provenance), i.e. the corpus's own
-formats, so that `avgeom.load_rig` reads the built-in rig and a user's download the same way.
+geometry) and the corpus fields of `rig.json` (image size, rates, source box, microphone provenance,
+sessions), i.e. the corpus's own formats, so that `avgeom.load_rig` reads the built-in rig and a user's
+download the same way. Fields of an existing `rig.json` that do not come from the corpus figures (the
+reference code's depth lists, the simulated room, notes) are kept.
 """
 
 from __future__ import annotations
@@ -29,16 +32,19 @@ def write_av163_folder(calibration_json: Path, out: Path) -> None:
     mics = np.array(d["microphones"]["array1"] + d["microphones"]["array2"])
     write_mic_pos(out / "gt.mat", mics)
     rb = d["room_bounds_m"]
-    rig = {
+    path = out / "rig.json"
+    rig = json.loads(path.read_text()) if path.is_file() else {}
+    rig.update({
         "dataset": "AV16.3",
         "image_size": d["image_size"],
         "video_fps": d["video_fps"],
         "audio_fs": d["audio_fs"],
-        "room_bounds_m": {"lo": [rb["x"][0], rb["y"][0], rb["z"][0]], "hi": [rb["x"][1], rb["y"][1], rb["z"][1]]},
+        "cameras": sorted(d["cameras"]),
+        "source_box_m": {"lo": [rb["x"][0], rb["y"][0], rb["z"][0]], "hi": [rb["x"][1], rb["y"][1], rb["z"][1]]},
         "microphones": "gt.mat holds the NOMINAL positions: " + d["provenance"]["microphones"],
         "sequence_session": d["sequence_session"],
-    }
-    (out / "rig.json").write_text(json.dumps(rig, indent=1) + "\n")
+    })
+    path.write_text(json.dumps(rig, indent=1) + "\n")
 
 
 def main() -> None:

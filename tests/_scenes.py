@@ -8,13 +8,12 @@ import torch
 from _signals import delayed_noise
 
 import avgeom
-from avgeom.maps import av163_depths
 from stnet.data.media import ArrayAudio
 from stnet.data.sequence import GroundTruth, Sequence
 
 FPS, FS, CAM = 25.0, 16000, "cam1"
 RADIUS = 14
-DEPTHS = av163_depths("seq08", CAM)
+DEPTHS = avgeom.load_rig("av16.3").depths("seq08", CAM)
 
 
 class BlobSequence(Sequence):

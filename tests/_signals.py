@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from avgeom import load_rig, room_mask
 from avgeom.framing import Framing
-from avgeom.maps import room_mask
-from avgeom.roomsim import AV163_SHOEBOX
 
 
 def delayed_noise(delays: np.ndarray, length: int, seed: int = 0) -> np.ndarray:
@@ -42,9 +41,9 @@ def source_frames(point: np.ndarray, mic_positions: np.ndarray, fs: float = 1600
 def sources_in_view(camera, depths, room, n: int, seed: int, margin: float = 20.0, between: bool = False) -> list:
     """n (pixel (2,), plane index k, world point (3,)): random pixels at least `margin` px inside the
     image, at depth plane k, or midway between planes k and k + 1 with `between`; kept when inside the
-    room mask and 0.2 m inside `AV163_SHOEBOX`."""
+    room mask and 0.2 m inside the AV16.3 rig's room (`Rig.room_box`)."""
     rng = np.random.default_rng(seed)
-    lo, hi = (np.asarray(b) + s for b, s in zip(AV163_SHOEBOX, (0.2, -0.2)))
+    lo, hi = (np.asarray(b) + s for b, s in zip(load_rig("av16.3").room_box, (0.2, -0.2)))
     out = []
     while len(out) < n:
         uv = rng.uniform([margin, margin], [camera.width - margin, camera.height - margin])

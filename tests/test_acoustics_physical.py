@@ -15,9 +15,7 @@ import pytest
 import torch
 from _signals import sources_in_view
 
-from avgeom.framing import Framing
-from avgeom.grids import image_grid
-from avgeom.maps import AcousticSetup, MapGrid, av163_depths, stgcf
+from avgeom import AcousticSetup, Framing, MapGrid, image_grid, stgcf
 from avgeom.roomsim import simulate
 
 SOURCES = 24
@@ -31,10 +29,10 @@ def peak_errors(rig) -> dict[str, np.ndarray]:
     framing = Framing.from_seconds(rig.fs)
     out = {}
     for camera, cam in rig.cameras.items():
-        depths = av163_depths("seq24", camera)
+        depths = rig.depths("seq24", camera)
         grids = [MapGrid(cam, image_grid(cam.width, cam.height), depths, s) for s in setups]
         errors = []
-        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.room, SOURCES, seed=7)):
+        for n, (uv, _, p) in enumerate(sources_in_view(cam, depths, rig.source_box, SOURCES, seed=7)):
             noise = np.random.default_rng(n).standard_normal(framing.hop * 16 + framing.length)
             x = simulate(noise, p, rig.mics.positions.numpy(), rig.fs, snr_db=20, seed=n)
             frames = framing.frames(torch.from_numpy(x))[-15:]

@@ -60,7 +60,7 @@ def test_gcf3d_peak_is_the_plain_loops_and_finds_the_source(rig):
     newest = framing.audio_frame(seq.times[-1], 1.0)
     samples = seq.audio.read(newest * framing.hop, newest * framing.hop + framing.length)
     gcc = setup.gcc(framing.frames(torch.as_tensor(samples))).numpy()[-1]
-    points = room_grid(*rig.room, 0.1).numpy().reshape(-1, 3)
+    points = room_grid(*rig.source_box, 0.1).numpy().reshape(-1, 3)
     lags = plain_lag_index(points, setup.mic_positions.numpy(), setup.pairs.numpy(), setup.fs, setup.max_lag)
     values = plain_maps(gcc, lags[None], np.ones((1, len(points)), bool))[0]
     np.testing.assert_allclose(track.xyz[-1], points[values.argmax()])

@@ -171,7 +171,7 @@ def test_av163_mouth_ground_truth_reprojects(rig, av163_data, seq, cam_name):
     assert persons, f"no ground truth found for {seq}"
     for person in persons:
         X, uv_gt = _paired_gt(av163_data, seq, person, cam_name)
-        keep = rig.in_room(torch.as_tensor(X)).numpy() & cam.is_visible(X)
+        keep = rig.in_source_box(torch.as_tensor(X)).numpy() & cam.is_visible(X)
         err = np.linalg.norm(cam.project(X[keep]) - uv_gt[keep], axis=1)
         assert len(err) > 100
         assert np.median(err) <= 1.0, f"{seq} {cam_name} {person}: median {np.median(err):.3f} px"

@@ -14,10 +14,9 @@ import soundfile as sf
 from hypothesis import given
 from hypothesis import strategies as st
 
-import calib
+import avgeom
 from stnet.data import DataFormatError, GroundTruth, MissingFilesError, read_av163_sequence, write_av163_sequence
-from stnet.data import av163_tables as tables
-from stnet.data.av163 import Av163Files, format_timecode, parse_timecode, read_timings
+from stnet.data.av163 import Av163Files, format_timecode, parse_timecode, read_timings, tables
 from stnet.data.files import format_shifted, parse_shifted
 from stnet.data.media import ArrayAudio
 
@@ -239,7 +238,7 @@ def test_audio_windows_outside_the_recording_are_zeros(written, scene):
 def test_calibration_folder_travels_with_the_sequence(tmp_path, scene):
     times, audio, truth = scene
     rig_dir = tmp_path / "myrig"
-    shutil.copytree(calib.folder("av16.3"), rig_dir)
+    shutil.copytree(avgeom.calibration_folder("av16.3"), rig_dir)
     frames = {cam: _frames(1) for cam in times}
     out = write_av163_sequence(tmp_path, NAME, rig_dir, frames, times, audio, FS, truth)
     assert (out / "calib" / "camera1.Pmat.cal").read_bytes() == (rig_dir / "camera1.Pmat.cal").read_bytes()
@@ -369,11 +368,8 @@ def test_tables():
     assert tables.start_end("seq08-1p-0100", "cam1") == (33, 514)
     assert tables.paper_lag("seq24-2p-0111", "cam2") == -0.28
     assert tables.paper_lag("seq45", "cam3") == 3.72
-    assert np.allclose(tables.depths("seq11-1p-0100", "cam2"), 2.5 + 0.2 * np.arange(9))
     with pytest.raises(KeyError, match="no entry for seq25"):
         tables.paper_lag("seq25-2p-0111", "cam1")
-    with pytest.raises(KeyError, match="no entry for seq30"):
-        tables.depths("seq30-2p-1101", "cam1")
     for key, (start, end) in tables.START_END.items():
         assert all(0 < s < e for s, e in zip(start, end)), key
 

@@ -2,23 +2,32 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 import avgeom
-import calib
 from avgeom.formats import CalibrationFormatError, av163, cav3d
-from calib.make_av163 import write_av163_folder
+
+
+def _make_av163():
+    """The repository's tool calib/make_av163.py (not installed, so loaded from its file)."""
+    path = Path(__file__).resolve().parents[1] / "calib" / "make_av163.py"
+    spec = importlib.util.spec_from_file_location("make_av163", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture
 def av163_folder(tmp_path):
     out = tmp_path / "av163"
-    shutil.copytree(calib.folder("av16.3"), out)
+    shutil.copytree(avgeom.calibration_folder("av16.3"), out)
     return out
 
 
@@ -89,7 +98,7 @@ def test_cav3d_round_trip(tmp_path):
 def test_shipped_av163_matches_corpus_figures(av163_data, tmp_path):
     """calib/av163 holds exactly the figures of calibration.json, and regenerating it changes nothing."""
     d = json.loads((av163_data / "calibration.json").read_text())
-    folder = calib.folder("av16.3")
+    folder = avgeom.calibration_folder("av16.3")
     for name, cam in d["cameras"].items():
         c = name.removeprefix("cam")
         assert np.array_equal(av163.read_pmat(folder / f"camera{c}.Pmat.cal"), np.array(cam["Pmat"]))
@@ -98,7 +107,9 @@ def test_shipped_av163_matches_corpus_figures(av163_data, tmp_path):
     assert np.array_equal(av163.read_rigid(folder / "rigid010203.mat"), np.array(d["align"]))
     mics = np.array(d["microphones"]["array1"] + d["microphones"]["array2"])
     assert np.array_equal(av163.read_mic_pos(folder / "gt.mat"), mics)
-    write_av163_folder(av163_data / "calibration.json", tmp_path / "regen")
+    (tmp_path / "regen").mkdir()
+    shutil.copyfile(folder / "rig.json", tmp_path / "regen" / "rig.json")  # keeps its non-corpus fields
+    _make_av163().write_av163_folder(av163_data / "calibration.json", tmp_path / "regen")
     for f in ("cam1.rad", "camera2.Pmat.cal", "rig.json"):
         assert (tmp_path / "regen" / f).read_text() == (folder / f).read_text()
 
@@ -107,7 +118,7 @@ def test_load_builtin_rig(rig):
     assert sorted(rig.cameras) == ["cam1", "cam2", "cam3"]
     assert rig.mics.positions.shape == (16, 3) and rig.mics.pairs.shape == (120, 2)
     assert rig.fs == 16000 and rig.fps == 25.0
-    assert torch.allclose(rig.room[0], torch.tensor([-1.8, -7.2, -0.04], dtype=torch.float64))
+    assert torch.allclose(rig.source_box[0], torch.tensor([-1.8, -7.2, -0.04], dtype=torch.float64))
     assert all(c.width == 360 and c.height == 288 for c in rig.cameras.values())
     # camera centres (derived in the reference notes): cam1 (-1.568, 2.021, 1.400) m
     assert torch.allclose(rig.cameras["cam1"].center, torch.tensor([-1.568, 2.021, 1.400], dtype=torch.float64),

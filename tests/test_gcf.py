@@ -121,7 +121,7 @@ def test_linear_kernel_interpolates_and_edges_are_replicated():
 def test_gradcheck_points_and_mics(kernel):
     m = torch.as_tensor(av163_mics()[[0, 3, 9, 12]]).requires_grad_()
     pairs = all_pairs(4)
-    gcc = torch.randn(2, 6, 2 * max_lag_samples(m.detach(), pairs, 16000) + 1, dtype=torch.float64)
+    gcc = torch.randn(2, 6, 2 * max_lag_samples(m.detach(), 16000, pairs) + 1, dtype=torch.float64)
     p = torch.tensor([[0.61, 0.93, 0.77], [-0.4, -1.3, 0.52]], dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a, b: gcf_at(gcc, a, b, 16000.0, pairs, kernel=kernel), (p, m))
 

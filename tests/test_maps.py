@@ -10,16 +10,17 @@ from _signals import source_frames
 from hypothesis import given
 from hypothesis import strategies as st
 
-from avgeom.framing import Framing
-from avgeom.grids import box_grid, image_grid, room_grid
-from avgeom.maps import (
+from avgeom import (
     AcousticSetup,
+    Framing,
     GCCStream,
     MapGrid,
     Selection,
     StGCFStream,
-    av163_depths,
+    box_grid,
     depth_list,
+    image_grid,
+    room_grid,
     room_mask,
     stgcf,
     vggcf,
@@ -34,7 +35,7 @@ def setup(rig) -> AcousticSetup:
 @pytest.fixture(scope="module")
 def coarse_grid(rig, setup) -> MapGrid:
     """cam1's image on a 12 px grid (30 x 24) at seq24's depths."""
-    return MapGrid(rig.cameras["cam1"], image_grid(360, 288, step=12.0), av163_depths("seq24", "cam1"), setup)
+    return MapGrid(rig.cameras["cam1"], image_grid(360, 288, step=12.0), rig.depths("seq24", "cam1"), setup)
 
 
 def source_history(rig, setup, uv, depth, camera="cam1", n_frames=15, seed=0) -> torch.Tensor:
@@ -44,16 +45,18 @@ def source_history(rig, setup, uv, depth, camera="cam1", n_frames=15, seed=0) ->
                                                     snr_db=10, seed=seed)))
 
 
-def test_depth_lists():
+def test_depth_lists(rig):
+    """The reference's Blist / Ilist (its cfgSeqSet), read from the rig file."""
     want = 1.5 + 0.35 * torch.arange(9.0, dtype=torch.float64)
-    torch.testing.assert_close(av163_depths("seq24-2p-0111", "cam1"), want)
-    torch.testing.assert_close(av163_depths("seq11", "cam2")[-1], torch.tensor(4.1, dtype=torch.float64))
+    torch.testing.assert_close(rig.depths("seq24-2p-0111", "cam1"), want)
+    torch.testing.assert_close(rig.depths("seq11", "cam2")[-1], torch.tensor(4.1, dtype=torch.float64))
     for cam in ("cam1", "cam2", "cam3"):
-        torch.testing.assert_close(av163_depths("seq25", cam), av163_depths("seq24", cam))
-        torch.testing.assert_close(av163_depths("seq30-2p-1101", cam), av163_depths("seq24", cam))
-    assert av163_depths("seq01", "cam3")[0] == 2.3 and depth_list(2.0, 0.5, 3).tolist() == [2.0, 2.5, 3.0]
-    with pytest.raises(ValueError, match="no depth list for 'seq99', 'cam1'"):
-        av163_depths("seq99", "cam1")
+        torch.testing.assert_close(rig.depths("seq25", cam), rig.depths("seq24", cam))
+        torch.testing.assert_close(rig.depths("seq30-2p-1101", cam), rig.depths("seq24", cam))
+        torch.testing.assert_close(rig.depths("sot-walk-3", cam), rig.depths("seq24", cam))  # simulated
+    assert rig.depths("seq01", "cam3")[0] == 2.3 and depth_list(2.0, 0.5, 3).tolist() == [2.0, 2.5, 3.0]
+    with pytest.raises(ValueError, match="no depth list for 'cam9'"):
+        rig.depths("seq24", "cam9")
 
 
 @given(lo=st.lists(st.floats(-5, 5), min_size=3, max_size=3), size=st.lists(st.floats(0.05, 4), min_size=3, max_size=3),
@@ -88,7 +91,7 @@ def test_room_mask_is_strict():
 def test_setup_from_rig(setup):
     assert (setup.max_lag, setup.width, setup.lag_rate, setup.pairs.shape) == (48, 97, 16000.0, (120, 2))
     up = AcousticSetup(setup.mic_positions, setup.pairs, 16000.0, upsample=4)
-    assert (up.width, up.lag_rate, up.room) == (385, 64000.0, None)
+    assert (up.width, up.lag_rate, up.source_box) == (385, 64000.0, None)
     with pytest.raises(ValueError, match=r"frames: expected shape \(T, 16, N\)"):
         setup.gcc(torch.zeros(2, 8, 640))
 
@@ -121,7 +124,7 @@ def test_stgcf_equals_the_reference_selection(rig, setup, coarse_grid, m2):
 
 
 def test_stgcf_finds_a_free_field_source(rig, setup):
-    grid = MapGrid(rig.cameras["cam3"], image_grid(360, 288, step=6.0), av163_depths("seq24", "cam3"), setup)
+    grid = MapGrid(rig.cameras["cam3"], image_grid(360, 288, step=6.0), rig.depths("seq24", "cam3"), setup)
     res = stgcf(source_history(rig, setup, (181.0, 143.0), 2.6, camera="cam3"), grid)
     assert np.linalg.norm(res.peak_uv.numpy() - [181.0, 143.0]) < 15 and res.depth_index == 2
 
@@ -155,7 +158,7 @@ def test_depth_rules_on_maps(rig, setup, coarse_grid):
 
 def test_vggcf_equals_the_reference(rig, setup):
     cam = rig.cameras["cam2"]
-    depths = av163_depths("seq24", "cam2")
+    depths = rig.depths("seq24", "cam2")
     gcc = source_history(rig, setup, (170, 120), 3.0, camera="cam2", seed=5)
     face, search = (160.0, 105.0, 24.0, 30.0), (110.0, 60.0, 120.0, 120.0)
     res = vggcf(gcc, cam, setup, depths, face, search)
@@ -172,7 +175,7 @@ def test_vggcf_equals_the_reference(rig, setup):
 def test_vggcf_maps_are_row_y_col_x_on_non_square_boxes(rig, setup):
     cam = rig.cameras["cam1"]
     gcc = source_history(rig, setup, (250, 90), 2.2)
-    res = vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), (240, 80, 20, 20), (130, 60, 180, 60))
+    res = vggcf(gcc, cam, setup, rig.depths("seq24", "cam1"), (240, 80, 20, 20), (130, 60, 180, 60))
     assert res.maps.shape == (3, 20, 60)
     row, col = divmod(int(res.maps[0].argmax()), 60)
     uv = box_grid(130, 60, 180, 60)[row, col]
@@ -181,7 +184,7 @@ def test_vggcf_maps_are_row_y_col_x_on_non_square_boxes(rig, setup):
 
 def test_vggcf_without_a_face_is_stgcf_over_the_search_box(rig, setup):
     cam = rig.cameras["cam1"]
-    depths = av163_depths("seq24", "cam1")
+    depths = rig.depths("seq24", "cam1")
     gcc = source_history(rig, setup, (150, 100), 2.2)
     search = (90.0, 40.0, 120.0, 120.0)
     fallback = vggcf(gcc, cam, setup, depths, None, search)
@@ -194,14 +197,14 @@ def test_vggcf_without_a_face_is_stgcf_over_the_search_box(rig, setup):
 def test_vggcf_tiny_face_boxes_and_bad_boxes(rig, setup):
     cam = rig.cameras["cam1"]
     gcc = source_history(rig, setup, (150, 100), 2.2)
-    res = vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), (149, 99, 2, 2), (90, 40, 120, 120))
+    res = vggcf(gcc, cam, setup, rig.depths("seq24", "cam1"), (149, 99, 2, 2), (90, 40, 120, 120))
     assert res.maps.shape == (3, 40, 40)  # a 2 x 2 px face still gives a 2 x 2 guidance grid
     with pytest.raises(ValueError, match=r"face_box: expected \(x, y, w, h\)"):
-        vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), (149, 99, 0, 2), (90, 40, 120, 120))
+        vggcf(gcc, cam, setup, rig.depths("seq24", "cam1"), (149, 99, 0, 2), (90, 40, 120, 120))
     with pytest.raises(ValueError, match=r"search_box: expected \(x, y, w, h\)"):
-        vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), None, (90, 40, 120))
+        vggcf(gcc, cam, setup, rig.depths("seq24", "cam1"), None, (90, 40, 120))
     with pytest.raises(ValueError, match=r"gcc: expected shape \(T, 120, 97\) for this setup"):
-        vggcf(gcc[..., 1:-1], cam, setup, av163_depths("seq24", "cam1"), None, (90, 40, 120, 120))
+        vggcf(gcc[..., 1:-1], cam, setup, rig.depths("seq24", "cam1"), None, (90, 40, 120, 120))
 
 
 def test_gcc_stream_matches_batch_gcc_in_any_chunking(setup):
@@ -248,7 +251,7 @@ def test_stgcf_stream_equals_batch_and_computes_each_audio_frame_once(rig, setup
     streamed = MapGrid(rig.cameras["cam1"], coarse_grid.uv, coarse_grid.depths, setup)  # = coarse_grid
     streamed.operator = Counting(streamed.operator)
     stream = GCCStream(setup)
-    other = MapGrid(rig.cameras["cam2"], image_grid(360, 288, step=12.0), av163_depths("seq24", "cam2"), setup)
+    other = MapGrid(rig.cameras["cam2"], image_grid(360, 288, step=12.0), rig.depths("seq24", "cam2"), setup)
     cam1, cam2 = StGCFStream(stream, streamed), StGCFStream(stream, other)  # two cameras, one GCC
     for fr in range(1, 31):  # 25 fps: 640 new samples per video frame
         stream.push(audio[:, 640 * (fr - 1): 640 * fr])
@@ -268,7 +271,7 @@ def test_stgcf_stream_equals_batch_and_computes_each_audio_frame_once(rig, setup
 
 
 def test_stream_rejects_a_grid_built_for_another_rate(rig, setup, coarse_grid):
-    fast = AcousticSetup(setup.mic_positions, setup.pairs, 48000.0, room=setup.room)
+    fast = AcousticSetup(setup.mic_positions, setup.pairs, 48000.0, source_box=setup.source_box)
     with pytest.raises(ValueError, match="lag table is for a 16000 Hz lag rate, the stream's GCC is at 48000 Hz"):
         StGCFStream(GCCStream(fast), coarse_grid)
     up = AcousticSetup(setup.mic_positions, setup.pairs, 16000.0, upsample=2)
@@ -282,11 +285,11 @@ def test_vggcf_search_box_beyond_the_lens_range_is_masked(rig, setup):
     """A crop at the image corner reaches pixels no lens ray lands on: their maps are 0, not an error."""
     cam = rig.cameras["cam1"]
     corner = (cam.width - 60.0, cam.height - 60.0, 120.0, 120.0)  # half the crop is outside the image
-    points = cam.depth_planes(box_grid(*corner), av163_depths("seq24", "cam1"))
+    points = cam.depth_planes(box_grid(*corner), rig.depths("seq24", "cam1"))
     unimageable = ~torch.isfinite(points).all(-1)
     assert unimageable.any()  # the premise: some crop pixels lie beyond the distortion's range
     gcc = source_history(rig, setup, (cam.width - 30.0, cam.height - 30.0), 2.5)
-    maps = vggcf(gcc, cam, setup, av163_depths("seq24", "cam1"), None, corner)
+    maps = vggcf(gcc, cam, setup, rig.depths("seq24", "cam1"), None, corner)
     assert torch.isfinite(maps.maps).all()
     for i, k in enumerate(maps.k.tolist()):
         assert (maps.maps[i][unimageable[k]] == 0).all()

@@ -67,16 +67,16 @@ def test_differentiable_in_points_and_mics():
 
 def test_max_lag_from_geometry():
     m = av163_mics()
-    assert max_lag_samples(m, None, 16000) == 48  # 1.0 m: 47.06 samples
-    assert max_lag_samples(m, None, 48000, 343.0) == 140
-    assert max_lag_samples(m, [[0, 4]], 16000) == 10  # 0.2 m: 9.41 samples
+    assert max_lag_samples(m, 16000) == 48  # 1.0 m: 47.06 samples
+    assert max_lag_samples(m, 48000, c=343.0) == 140
+    assert max_lag_samples(m, 16000, [[0, 4]]) == 10  # 0.2 m: 9.41 samples
 
 
 def test_lag_table_rounds_half_to_even_like_rint():
     # c = fs = 1 and mics 5 m apart on the x axis: a point at x between them has tau * fs = 2 x - 5 exactly
     m = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
     p = np.stack([[2.75, 3.25, 1.25, 0.5], np.zeros(4), np.zeros(4)], axis=1)
-    table = lag_table(p, m, fs=1.0, c=1.0)
+    table = lag_table(p, m, lag_rate=1.0, c=1.0)
     np.testing.assert_array_equal(table.lags.numpy()[:, 0], [0, 2, -2, -4])  # 0.5, 1.5, -2.5, -4
     assert table.max_lag == 5 and table.lags.dtype == torch.int64
     np.testing.assert_array_equal(table.index.numpy()[:, 0], [5, 7, 3, 1])
@@ -93,7 +93,7 @@ def test_lag_table_matches_rint_on_a_volume():
 def test_lag_table_rate_and_width_checks():
     table = lag_table(np.ones((2, 3)), av163_mics(), 16000)
     table.check(16000, 97)
-    with pytest.raises(ValueError, match="built for 16000 Hz audio, not 48000 Hz"):
+    with pytest.raises(ValueError, match="built for a 16000 Hz lag rate, not 48000 Hz"):
         table.check(48000)
     with pytest.raises(ValueError, match="expected 97 lags"):
         table.check(16000, 1281)

@@ -12,7 +12,7 @@ import torch
 from _scenes import CAM, DEPTHS, FS, RADIUS, BlobSequence
 from torch import nn
 
-from avgeom.maps import av163_depths
+import avgeom
 from stnet.model import STNet
 from stnet.tracker import (
     Estimate,
@@ -212,4 +212,4 @@ def test_no_face_falls_back_to_the_search_box(model, seq, rig):
 
 
 def test_default_depths(seq, rig):
-    torch.testing.assert_close(default_depths(seq, CAM), av163_depths("seq24", CAM))
+    torch.testing.assert_close(default_depths(seq, CAM), avgeom.load_rig("av16.3").depths("seq24", CAM))
