@@ -1,0 +1,129 @@
+"""A constant-velocity Kalman filter in 3D (world metres), and the measurement of a camera ray plus depth.
+
+State x = (position (3,) m, velocity (3,) m/s), covariance P (6, 6). Motion: constant velocity driven by
+white acceleration noise of spectral density q (m^2/s^3) on each axis (the continuous white-noise
+acceleration model), so over dt seconds
+
+    F = [[I, dt I], [0, I]],   Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]].
+
+A camera observation is a point on the ray through the tracked pixel: across the ray it is as good as
+the pixel (sigma_px pixels, times depth / focal length in metres); along the ray as good as the audio
+depth (sigma_depth metres of depth, times the ray's length per metre of depth). Without a trusted depth
+(a silent speaker) only the two across-ray components are measured, and the filter keeps its predicted
+depth: the fallback to the smoothed track.
+
+The default noise levels are `TRAINED`, tuned on the training split (see docs/tracker.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class KalmanNoise:
+    """Noise levels of the 3D track.
+
+    accel: white-acceleration spectral density q, m^2/s^3 (sqrt(q dt) is the velocity change per step).
+    sigma_px: across-ray error of the tracked pixel, pixels. sigma_depth: error of a trusted audio
+    depth, metres (camera-frame z). min_confidence: audio depths below this `RayDepth.confidence` are not
+    trusted (the speaker is taken as silent). init_speed: standard deviation of the initial velocity, m/s.
+    """
+
+    accel: float = 0.5
+    sigma_px: float = 4.0
+    sigma_depth: float = 0.1
+    min_confidence: float = 6.0
+    init_speed: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("accel", "sigma_px", "sigma_depth", "init_speed"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
+        if not self.min_confidence >= 0:
+            raise ValueError(f"min_confidence: expected >= 0, got {self.min_confidence!r}")
+
+
+TRAINED = KalmanNoise()
+"""The tuned noise levels (training split only; docs/tracker.md has the search and its numbers)."""
+
+
+class ConstantVelocityKalman:
+    """Kalman filter of one 3D point: `predict(dt)`, then `update(z, H, R)` with a linear measurement
+    z = H x[:3] + noise (R). Call `start` first (or let the first `update` start it, with a zero velocity
+    of standard deviation `noise.init_speed`)."""
+
+    def __init__(self, noise: KalmanNoise = TRAINED) -> None:
+        self.noise = noise
+        self.x: np.ndarray | None = None  # (6,)
+        self.P: np.ndarray | None = None  # (6, 6)
+
+    @property
+    def position(self) -> np.ndarray:
+        """(3,) metres; raises before the filter is started."""
+        if self.x is None:
+            raise RuntimeError("position: the filter has not been started")
+        return self.x[:3].copy()
+
+    def start(self, position: np.ndarray, covariance: np.ndarray) -> None:
+        """Start at `position` (3,) m with position covariance (3, 3) m^2 and zero velocity."""
+        self.x = np.concatenate([np.asarray(position, dtype=float).reshape(3), np.zeros(3)])
+        self.P = np.zeros((6, 6))
+        self.P[:3, :3] = covariance
+        self.P[3:, 3:] = np.eye(3) * self.noise.init_speed**2
+
+    def predict(self, dt: float) -> None:
+        """Advance the state by dt >= 0 seconds."""
+        if self.x is None or self.P is None:
+            return
+        if not dt >= 0:
+            raise ValueError(f"dt: expected >= 0 seconds, got {dt!r}")
+        F, Q = transition(dt, self.noise.accel)
+        self.x = F @ self.x
+        self.P = F @ self.P @ F.T + Q
+
+    def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
+        """Measurement z (k,) = H (k, 3) position + noise of covariance R (k, k)."""
+        if self.x is None or self.P is None:
+            raise RuntimeError("update: start the filter first")
+        Hx = np.hstack([H, np.zeros_like(H)])
+        S = Hx @ self.P @ Hx.T + R
+        K = np.linalg.solve(S, Hx @ self.P).T  # P H^T S^-1 (S and P symmetric)
+        self.x = self.x + K @ (z - Hx @ self.x)
+        I_KH = np.eye(6) - K @ Hx
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # Joseph form: stays symmetric positive definite
+
+
+def transition(dt: float, accel: float) -> tuple[np.ndarray, np.ndarray]:
+    """F (6, 6) and Q (6, 6) of the constant-velocity model over dt seconds (module docstring)."""
+    eye = np.eye(3)
+    F = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])
+    Q = accel * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
+    return F, Q
+
+
+def ray_measurement(centre: np.ndarray, direction: np.ndarray, depth: float, focal_px: float,
+                    noise: KalmanNoise, with_depth: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z, H, R) of a point seen along the ray centre + d direction (direction: world metres per metre of
+    camera depth) at camera depth `depth` m: two across-ray components of sigma_px depth / focal_px m (they
+    do not depend on the depth itself), and, `with_depth`, the along-ray one of sigma_depth |direction| m."""
+    length = float(np.linalg.norm(direction))
+    along = direction / length
+    across = _orthonormal_complement(along)  # (2, 3)
+    point = centre + depth * direction
+    sigma_across = noise.sigma_px * depth / focal_px  # the pixel error at that depth
+    if not with_depth:
+        return across @ point, across, np.eye(2) * sigma_across**2
+    H = np.vstack([across, along])
+    R = np.diag([sigma_across**2, sigma_across**2, (noise.sigma_depth * length) ** 2])
+    return H @ point, H, R
+
+
+def _orthonormal_complement(v: np.ndarray) -> np.ndarray:
+    """Two unit vectors (2, 3) orthogonal to the unit vector v and to each other."""
+    seed = np.eye(3)[int(np.argmin(np.abs(v)))]
+    a = np.cross(v, seed)
+    a /= np.linalg.norm(a)
+    return np.stack([a, np.cross(v, a)])

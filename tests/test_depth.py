@@ -1,0 +1,216 @@
+"""Audio depth along a camera ray (`stnet.depth`) and the 3D constant-velocity Kalman filter (`stnet.kalman`).
+
+Depth: a white-noise talker simulated in an anechoic AV16.3-sized room (pyroomacoustics, 20 dB SNR); the
+ray search through its true pixel must find its depth within a few centimetres, and a silent window
+must not be trusted. Kalman: against a textbook implementation written out here with explicit inverses,
+and on a noisy constant-velocity track.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
+
+from avgeom import AcousticSetup, Framing, room_mask
+from avgeom.roomsim import simulate
+from stnet.depth import DepthTrack, pooled_gcc, ray_depth, ray_depth_range, refine_peak
+from stnet.kalman import ConstantVelocityKalman, KalmanNoise, ray_measurement, transition
+
+SOURCES = 6
+"""Simulated talkers per camera."""
+
+
+def _talkers(rig, camera, n: int, seed: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """n (pixel (2,), depth m, world point (3,)) inside the source box and 0.2 m inside the room's walls."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (np.asarray(b) + s for b, s in zip(rig.room_box, (0.2, -0.2)))
+    out = []
+    while len(out) < n:
+        uv = rng.uniform([20, 20], [camera.width - 20, camera.height - 20])
+        depth = float(rng.uniform(1.3, 4.5))
+        p = camera.backproject(uv, np.float64(depth))
+        if room_mask(p, rig.source_box) and room_mask(p, (lo, hi)):
+            out.append((uv, depth, p))
+    return out
+
+
+def _window(rig, point: np.ndarray, seed: int, silent: bool = False) -> torch.Tensor:
+    """GCC (15, P, width) of the 15 audio frames of a white-noise talker at `point` (or of noise alone)."""
+    framing = Framing.from_seconds(rig.fs)
+    n = framing.hop * 16 + framing.length
+    rng = np.random.default_rng(seed)
+    if silent:
+        x = rng.standard_normal((rig.mics.positions.shape[0], n)).astype(np.float32)
+    else:
+        x = simulate(rng.standard_normal(n), point, rig.mics.positions.numpy(), rig.fs, snr_db=20, seed=seed)
+    return AcousticSetup.from_rig(rig).gcc(framing.frames(torch.from_numpy(x))[-15:]).double()
+
+
+@pytest.fixture(scope="module")
+def found(rig) -> dict[str, list]:
+    """Per camera: (true depth, `RayDepth`) for SOURCES simulated talkers, searched at their true pixels."""
+    setup = AcousticSetup.from_rig(rig)
+    out = {}
+    for c, (name, camera) in enumerate(rig.cameras.items()):
+        out[name] = [(depth, ray_depth(pooled_gcc(_window(rig, p, 10 * c + k)), camera, uv, setup, rig.source_box))
+                     for k, (uv, depth, p) in enumerate(_talkers(rig, camera, SOURCES, seed=c))]
+    return out
+
+
+@pytest.mark.parametrize("camera", ["cam1", "cam2", "cam3"])
+def test_ray_search_finds_the_talkers_depth(found, camera):
+    errors = np.array([r.depth - depth for depth, r in found[camera]])
+    print(camera, "depth errors, mm:", np.round(1e3 * errors, 1))
+    assert np.abs(errors).max() < 0.03
+    assert np.median(np.abs(errors)) < 0.01
+
+
+def test_ray_point_is_on_the_ray_at_its_depth(rig, found):
+    for name, rows in found.items():
+        camera = rig.cameras[name]
+        for _, r in rows:
+            assert float(camera.depth(r.point)) == pytest.approx(r.depth, abs=1e-9)
+
+
+def test_a_talker_is_confident_and_silence_is_not(rig, found):
+    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam1"]
+    uv, _, p = _talkers(rig, camera, 1, seed=5)[0]
+    silent = ray_depth(pooled_gcc(_window(rig, p, 3, silent=True)), camera, uv, setup, rig.source_box)
+    talking = [r.confidence for rows in found.values() for _, r in rows]
+    assert silent.confidence < KalmanNoise().min_confidence < np.median(talking)
+
+
+def test_refinement_beats_the_search_grid(rig):
+    """The refined depth is closer than the nearest 2 cm grid depth would be for most talkers."""
+    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam2"]
+    talkers = _talkers(rig, camera, 4, seed=11)
+    coarse, fine = [], []
+    for k, (uv, depth, p) in enumerate(talkers):
+        g = pooled_gcc(_window(rig, p, 40 + k))
+        fine.append(abs(ray_depth(g, camera, uv, setup, rig.source_box).depth - depth))
+        coarse.append(abs(ray_depth(g, camera, uv, setup, rig.source_box, step=0.1, refine_step=0.1).depth - depth))
+    assert np.median(fine) < np.median(coarse)
+
+
+def test_depth_range_ends_on_the_box(rig):
+    camera = rig.cameras["cam1"]
+    lo, hi = (b.numpy() for b in rig.source_box)
+    for uv in ([30.0, 40.0], [180.0, 144.0], [330.0, 250.0]):
+        near, far = ray_depth_range(camera, uv, rig.source_box)
+        ends = camera.backproject(np.array([uv, uv]), np.array([near, far]))
+        inside = camera.backproject(np.array(uv), np.float64((near + far) / 2))
+        assert room_mask(inside, rig.source_box)
+        gap = np.minimum(np.abs(ends - lo), np.abs(ends - hi)).min(axis=1)  # distance to the nearest face
+        assert gap.max() < 1e-9 or near == pytest.approx(1e-6)
+
+
+def test_pooled_gcc_is_the_weighted_mean():
+    g = torch.rand(5, 3, 7, dtype=torch.float64)
+    out = pooled_gcc(g, [4, 1], [3.0, 1.0])
+    assert torch.allclose(out[0], (3 * g[4] + g[1]) / 4)
+    assert torch.allclose(pooled_gcc(g)[0], g.mean(0))
+    with pytest.raises(ValueError, match="weights"):
+        pooled_gcc(g, [0, 1], [0.0, 0.0])
+
+
+def test_refine_peak_finds_the_talker_in_3d(rig):
+    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam3"]
+    for k, (_, _, p) in enumerate(_talkers(rig, camera, 3, seed=21)):
+        start = p + np.array([0.08, -0.06, 0.05])
+        point, _ = refine_peak(pooled_gcc(_window(rig, p, 60 + k)), start, setup, rig.source_box)
+        assert np.linalg.norm(point.numpy() - p) < 0.05
+
+
+def test_depth_track_follows_the_audio_and_holds_through_silence(rig):
+    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam2"]
+    uv, _, p = _talkers(rig, camera, 1, seed=31)[0]
+    track = DepthTrack(camera, setup, rig.source_box)
+    talking, silent = pooled_gcc(_window(rig, p, 1)), pooled_gcc(_window(rig, p, 2, silent=True))
+    for k in range(5):
+        xyz, _ = track.update(talking, uv, 0.04 * k)
+    assert np.linalg.norm(xyz - p) < 0.03
+    for k in range(5, 15):
+        xyz, r = track.update(silent, uv, 0.04 * k)
+        assert r.confidence < track.filter.noise.min_confidence
+    assert np.linalg.norm(xyz - p) < 0.05  # the silent frames keep the smoothed depth
+
+
+# --- Kalman ----------------------------------------------------------------------------------------------
+
+
+def _textbook(x, P, steps, noise: KalmanNoise):
+    """Predict / update with explicit inverses, P = (I - K H) P: the plain formulas."""
+    for dt, z, H, R in steps:
+        F = np.eye(6)
+        F[:3, 3:] = dt * np.eye(3)
+        Q = noise.accel * (np.kron([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]], np.eye(3)))
+        x, P = F @ x, F @ P @ F.T + Q
+        Hx = np.hstack([H, np.zeros((H.shape[0], 3))])
+        K = P @ Hx.T @ np.linalg.inv(Hx @ P @ Hx.T + R)
+        x = x + K @ (z - Hx @ x)
+        P = (np.eye(6) - K @ Hx) @ P
+    return x, P
+
+
+@given(st.integers(0, 2**31 - 1))
+def test_kalman_equals_the_textbook_filter(seed):
+    rng = np.random.default_rng(seed)
+    noise = KalmanNoise(accel=float(rng.uniform(0.01, 2)), init_speed=float(rng.uniform(0.1, 1)))
+    kf = ConstantVelocityKalman(noise)
+    x0 = rng.normal(size=3)
+    kf.start(x0, np.eye(3) * 0.04)
+    steps = []
+    for _ in range(8):
+        k = int(rng.integers(2, 4))
+        H = np.linalg.qr(rng.normal(size=(3, 3)))[0][:k]
+        A = rng.normal(size=(k, k))
+        steps.append((float(rng.uniform(0.01, 0.2)), rng.normal(size=k), H, A @ A.T + 0.01 * np.eye(k)))
+    P0 = np.zeros((6, 6))
+    P0[:3, :3], P0[3:, 3:] = np.eye(3) * 0.04, np.eye(3) * noise.init_speed**2
+    x_ref, P_ref = _textbook(np.concatenate([x0, np.zeros(3)]), P0, steps, noise)
+    for dt, z, H, R in steps:
+        kf.predict(dt)
+        kf.update(z, H, R)
+    assert np.allclose(kf.x, x_ref, atol=1e-9)
+    assert np.allclose(kf.P, P_ref, atol=1e-9)
+
+
+def test_transition_of_zero_time_is_the_identity():
+    F, Q = transition(0.0, 1.0)
+    assert np.array_equal(F, np.eye(6)) and not Q.any()
+
+
+def test_kalman_smooths_a_noisy_constant_velocity_track():
+    rng = np.random.default_rng(0)
+    dt, n = 0.04, 250
+    truth = np.array([0.3, -1.0, 0.2]) + np.arange(n)[:, None] * dt * np.array([0.4, 0.3, 0.0])
+    raw = truth + rng.normal(scale=0.05, size=truth.shape)
+    kf = ConstantVelocityKalman(KalmanNoise(accel=0.05))
+    out = []
+    for k, z in enumerate(raw):
+        if k == 0:
+            kf.start(z, np.eye(3) * 0.05**2)
+        else:
+            kf.predict(dt)
+            kf.update(z, np.eye(3), np.eye(3) * 0.05**2)
+        out.append(kf.position)
+    err_raw = np.linalg.norm(raw - truth, axis=1)[20:].mean()
+    err_kf = np.linalg.norm(np.array(out) - truth, axis=1)[20:].mean()
+    assert err_kf < 0.5 * err_raw
+    assert np.abs(kf.x[3:] - [0.4, 0.3, 0.0]).max() < 0.15  # the velocity is learnt too
+
+
+def test_ray_measurement_axes(rig):
+    camera = rig.cameras["cam1"]
+    centre = camera.center.numpy()
+    direction = camera.backproject(np.array([100.0, 80.0]), np.float64(1.0)) - centre
+    noise = KalmanNoise(sigma_px=2.0, sigma_depth=0.1)
+    z, H, R = ray_measurement(centre, direction, 3.0, 400.0, noise, with_depth=True)
+    assert np.allclose(H @ H.T, np.eye(3))
+    assert np.allclose(H[2], direction / np.linalg.norm(direction))
+    assert np.allclose(np.diag(R), [(2 * 3 / 400) ** 2] * 2 + [(0.1 * np.linalg.norm(direction)) ** 2])
+    z2, H2, _ = ray_measurement(centre, direction, 1.0, 400.0, noise, with_depth=False)
+    assert H2.shape == (2, 3) and np.allclose(z2, z[:2])  # across the ray: the same at every depth
