@@ -113,8 +113,8 @@ def test_cli_list_and_simulate(tmp_path, capsys):
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_scenarios_build_inside_the_room(name, rig):
     scene = make_scene(name, 11, 12.0, rig)
-    expected = {"sot-sit": 1, "sot-walk": 1, "sot2-silent-second": 2, "mot-sit": 2, "mot-cross": 2,
-                "mot-occlude": 2, "mot-three": 3}[name]
+    expected = {"sot-sit": 1, "sot-stand": 1, "sot-walk": 1, "sot2-silent-second": 2, "mot-sit": 2, "mot-stand": 2,
+                "mot-cross": 2, "mot-occlude": 2, "mot-three": 3}[name]
     assert len(scene.people) == expected
     t = np.arange(0, 12.0, 0.1)
     lo, hi = (b.numpy() for b in rig.source_box)

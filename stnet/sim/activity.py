@@ -56,10 +56,10 @@ def conversation(
             who = (who + 1 + int(rng.integers(speakers - 1))) % speakers
         t = end + rng.uniform(*gap) if speakers > 1 else end + rng.uniform(max(gap[0], 0.25), max(gap[1], 0.5))
         t = max(t, 0.0)
-    return [SpeechActivity(_merged(s)) for s in spurts]
+    return [SpeechActivity(merged(s)) for s in spurts]
 
 
-def _merged(intervals: list[list[float]]) -> np.ndarray:
+def merged(intervals: list[list[float]]) -> np.ndarray:
     """Union of [start, end) intervals, sorted: (K, 2)."""
     out: list[list[float]] = []
     for a, b in sorted(intervals):

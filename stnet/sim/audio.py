@@ -33,13 +33,13 @@ so sound leaves the mouth at time t and reaches a microphone at t + |mouth - mic
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pyroomacoustics as pra
 from scipy.fft import irfft, next_fast_len, rfft
-from scipy.signal import fftconvolve
+from scipy.signal import butter, fftconvolve, sosfilt
 
 from avgeom.tdoa import SPEED_OF_SOUND
 
@@ -145,24 +145,30 @@ def diffuse_tail(model: RoomModel, rt60: float, rng: np.random.Generator) -> tup
     float32). A sum of PLANE_WAVES plane waves of white noise from random directions (so the tail's
     coherence between microphones is that of a diffuse field), faded in over CROSSFADE, with energy
     4 pi c / (V fs) exp(-13.8 t / rt60) per sample."""
-    fs, c = model.fs, model.c
+    fs = model.fs
     start = model.keep - _lead() - int(CROSSFADE * fs)
     length = int(1.1 * rt60 * fs)
-    mics = model.mics.T
-    u = rng.standard_normal((PLANE_WAVES, 3))
+    tail = plane_wave_noise(model.mics.T, length, fs, model.c, rng)
+    t = (start + np.arange(length)) / fs
+    volume = float(np.prod(model.size))
+    tail *= np.sqrt(4 * np.pi * model.c / (volume * fs) * np.exp(-13.82 * t / rt60))
+    tail *= fade_window(length, int(CROSSFADE * fs), rising=True)
+    return start, tail.astype(np.float32)
+
+
+def plane_wave_noise(mics: np.ndarray, length: int, fs: int, c: float, rng: np.random.Generator,
+                     waves: int = PLANE_WAVES) -> np.ndarray:
+    """A diffuse noise field at microphones `mics` (M, 3) metres: (M, length) float64, the sum of
+    `waves` plane waves of independent white noise from random directions, unit power per channel."""
+    u = rng.standard_normal((waves, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     delay = -(u @ mics.T) / c  # (K, M) arrival time of each wave at each mic, seconds
     n = next_fast_len(length + 2 * int(np.ceil(np.abs(delay).max() * fs)) + 1)
     f = np.fft.rfftfreq(n, 1 / fs)
     field = np.zeros((len(mics), len(f)), np.complex128)
-    for k in range(PLANE_WAVES):
+    for k in range(waves):
         field += rfft(rng.standard_normal(n)) * np.exp(-2j * np.pi * f * delay[k][:, None])
-    tail = irfft(field, n)[:, :length] / np.sqrt(PLANE_WAVES)
-    t = (start + np.arange(length)) / fs
-    volume = float(np.prod(model.size))
-    tail *= np.sqrt(4 * np.pi * c / (volume * fs) * np.exp(-13.82 * t / rt60))
-    tail *= fade_window(length, int(CROSSFADE * fs), rising=True)
-    return start, tail.astype(np.float32)
+    return irfft(field, n)[:, :length] / np.sqrt(waves)
 
 
 def sub_sources(signal: np.ndarray, fs: int, mouth_at: Callable[[np.ndarray], np.ndarray], step: float,
@@ -204,12 +210,18 @@ def simulate_audio(
     rng: np.random.Generator,
     map_fn: Callable = map,
     progress: Callable[[int], None] | None = None,
+    sources: Sequence[tuple[np.ndarray, np.ndarray, np.random.Generator]] = (),
+    diffuse: tuple[np.ndarray, float, np.random.Generator] | None = None,
 ) -> np.ndarray:
     """Microphone signals (M, N) float32 of talkers in the box [lo, hi] (world metres).
 
     `people`: per talker (dry speech (N,), mouth track times (T,) -> (T, 3) world metres, speaking
     mask (N,) bool). `mics` (M, 3) world metres. `map_fn(function, iterable)` runs the RIR batches (e.g.
-    an executor's map); `progress(k)` is told when k more sub-sources are done.
+    an executor's map); `progress(k)` is told when k more sub-sources are done. `sources`: static
+    sources that are not speech (dry signal (N,), position (3,) world metres, generator of their late
+    tail), heard through the same room but left out of the speech level the noise is set against.
+    `diffuse`: (envelope (N,) in [0, 1], SNR dB, generator): a diffuse noise field (pinkish, 80 Hz-8
+    kHz) whose power at the microphones is the speech level less the SNR, times the envelope squared.
     """
     people = list(people)
     model = room_model(lo, hi, mics, fs, acoustics)
@@ -219,24 +231,42 @@ def simulate_audio(
     speaking = np.zeros(n, dtype=bool)
     for dry, mouth_at, active in people:
         speaking |= active
-        pieces = sub_sources(dry, fs, lambda t, m=mouth_at: m(t) - lo, acoustics.step, acoustics.max_hop)
-        batches = [pieces[i:i + BATCH] for i in range(0, len(pieces), BATCH)]
-        positions = [np.stack([p.position for p in b]) for b in batches]
-        for batch, rirs in zip(batches, map_fn(early_rirs, [model] * len(batches), positions)):
-            for piece, rir in zip(batch, rirs):
-                _add(out, fftconvolve(piece.signal[None], rir, axes=1), piece.start)
-            if progress:
-                progress(len(batch))
-        if model.keep and np.any(dry):
-            start, tail = diffuse_tail(model, acoustics.rt60, rng)
-            _add(out, fftconvolve(dry[None], tail, axes=1), start + lead)
+        _hear(out, model, dry, lambda t, m=mouth_at: m(t) - lo, acoustics, rng, map_fn, progress)
+    power = np.mean(out[:, lead:][:, speaking] ** 2, dtype=np.float64) if speaking.any() else SPEECH_RMS**2
+    for signal, position, source_rng in sources:
+        here = np.asarray(position, dtype=float) - lo
+        _hear(out, model, signal, lambda t, p=here: np.broadcast_to(p, (len(t), 3)), acoustics, source_rng, map_fn,
+              progress)
     out = out[:, lead:]
-    power = np.mean(out[:, speaking] ** 2, dtype=np.float64) if speaking.any() else SPEECH_RMS**2
+    if diffuse is not None:
+        envelope, snr_db, noise_rng = diffuse
+        field = plane_wave_noise(mics, n, fs, acoustics.c, noise_rng, waves=PLANE_WAVES // 2)
+        field = sosfilt(butter(1, [80, min(8000, 0.45 * fs)], btype="band", fs=fs, output="sos"), field, axis=1)
+        field *= np.sqrt(power * 10 ** (-snr_db / 10) / np.mean(field**2)) * envelope
+        out += field.astype(np.float32)
     sigma = np.float32(np.sqrt(power * 10 ** (-acoustics.snr_db / 10)))
     for channel in out:
         channel += sigma * rng.standard_normal(n, dtype=np.float32)
     peak = float(np.abs(out).max())
     return out * np.float32(0.5 / peak if peak > 0 else 1.0)
+
+
+def _hear(out: np.ndarray, model: RoomModel, dry: np.ndarray, mouth_at: Callable[[np.ndarray], np.ndarray],
+          acoustics: Acoustics, rng: np.random.Generator, map_fn: Callable,
+          progress: Callable[[int], None] | None) -> None:
+    """Add to `out` (M, N + lead) what the microphones hear of `dry` (N,) played along `mouth_at`
+    (pyroomacoustics coordinates): the image-source pieces, then the late tail drawn from `rng`."""
+    pieces = sub_sources(dry, model.fs, mouth_at, acoustics.step, acoustics.max_hop)
+    batches = [pieces[i:i + BATCH] for i in range(0, len(pieces), BATCH)]
+    positions = [np.stack([p.position for p in b]) for b in batches]
+    for batch, rirs in zip(batches, map_fn(early_rirs, [model] * len(batches), positions)):
+        for piece, rir in zip(batch, rirs):
+            _add(out, fftconvolve(piece.signal[None], rir, axes=1), piece.start)
+        if progress:
+            progress(len(batch))
+    if model.keep and np.any(dry):
+        start, tail = diffuse_tail(model, acoustics.rt60, rng)
+        _add(out, fftconvolve(dry[None], tail, axes=1), start + _lead())
 
 
 def _lead() -> int:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
+from scipy.signal import fftconvolve
 
 
 @dataclass(frozen=True)
@@ -100,3 +101,11 @@ def fade_window(length: int, ramp: int, rising: bool) -> np.ndarray:
         else:
             w[length - ramp:] = r[::-1]
     return w
+
+
+def fade_edges(steps: np.ndarray, ramp: int) -> np.ndarray:
+    """A sequence of 0/1 steps (N,) with each step smoothed over `ramp` samples (a Hann-window mean)."""
+    if ramp < 2:
+        return np.asarray(steps, dtype=float)
+    window = np.hanning(ramp + 2)[1:-1]
+    return np.clip(fftconvolve(np.asarray(steps, dtype=float), window / window.sum(), mode="same"), 0.0, 1.0)

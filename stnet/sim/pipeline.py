@@ -19,6 +19,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -27,11 +28,15 @@ from stnet.data.av163 import write_av163_sequence
 
 from .audio import Acoustics, simulate_audio
 from .body import Body, body, mouth
+from .conditions import condition_labels
+from .effects import boxes_at, camera_blur, light_level, shake_rotation
 from .labels import SUFFIX as CONDITIONS_SUFFIX
-from .labels import empty_labels, format_conditions
+from .labels import format_conditions
+from .motion import fade_edges
 from .render import CameraRenderer, PersonState, exposure_at, single_threaded
 from .scenarios import make_scene
-from .scene import Scene
+from .scene import Scene, window_value
+from .sounds import interferer_signal
 from .splits import scene_name, split_entries
 from .truth import ground_truth
 from .voice import mouth_opening, speech
@@ -42,8 +47,8 @@ SHUTTER = 0.02
 CHUNK = 25
 """Frames per video task."""
 
-AUDIO_STREAM, VIDEO_STREAM, CAMERA_STREAM = 1, 2, 3
-"""Random streams: default_rng([seed, stream, ...])."""
+AUDIO_STREAM, VIDEO_STREAM, CAMERA_STREAM, NOISE_STREAM = 1, 2, 3, 7
+"""Random streams: default_rng([seed, stream, ...]) (4-6: the conditions' and effects')."""
 
 
 @dataclass(frozen=True)
@@ -83,7 +88,11 @@ class VideoJob:
             people = [PersonState(b.center[n], b.axes[n], p.appearance, float(o[n]), None if m is None else m[n])
                       for p, b, o, m in zip(scene.people, self.bodies, self.openings, self.motion)]
             rng = np.random.default_rng([self.seed, VIDEO_STREAM, cam_index, int(n)])
-            out.append(renderer.frame(people, exposure_at(scene.room, t[k]), rng))
+            exposure = exposure_at(scene.room, t[k])
+            if scene.effects.light:
+                exposure = exposure.scaled(float(light_level(scene, t[k])))
+            out.append(renderer.frame(people, exposure, rng, boxes_at(scene, t[k]), shake_rotation(scene, cam_index, n),
+                                      camera_blur(scene, cam_index, n)))
         return out
 
 
@@ -106,6 +115,7 @@ def simulate(
     workers: int | None = None,
     progress: bool = True,
     overwrite: bool = False,
+    conditions: Sequence[str] | str | None = None,
 ) -> Path:
     """Simulate `scenario` with `seed` and write it to `out_dir/<name>/` (AV16.3 layout); returns that folder.
 
@@ -115,30 +125,57 @@ def simulate(
     k mod n). video: "jpg" frame folders or "avi". rig: "av16.3" or a calibration folder. shutter:
     exposure time in s for the motion blur (0: none). max_order: image-source order (see `audio`).
     video_offsets: per camera, whole frames by which its video starts after the audio (default 0: frame
-    n at n / fps s on the audio clock); a known offset for testing synchronisation. A sidecar
-    `<name>_simulation.json` records the scene (scenario, seed, settings, each person's talk spurts).
+    n at n / fps s on the audio clock); a known offset for testing synchronisation. conditions: names
+    of `stnet.sim.conditions.CONDITIONS` or presets (list or comma-separated), which may set the RT60.
+    name: one plain folder name (default `<scenario>-s<seed>`); overwrite: replace an existing folder
+    of that name only if this simulator wrote it (it holds `<name>_simulation.json`).
+
+    A sidecar `<name>_simulation.json` records the scene (scenario, seed, settings, conditions, each
+    person's talk spurts); `<name>_conditions.csv` holds the conditions' per-frame labels (`labels`).
     """
     if video not in ("jpg", "avi"):
         raise ValueError(f"video: expected 'jpg' or 'avi', got {video!r}")
+    name = checked_name(scene_name(scenario, seed) if name is None else name)
+    scene = make_scene(scenario, seed, duration, rig, conditions)
+    rt60 = scene.effects.rt60 if scene.effects.rt60 is not None else rt60
     acoustics = Acoustics(rt60=rt60, snr_db=snr_db, max_order=max_order)
-    scene = make_scene(scenario, seed, duration, rig)
     unknown = [c for c in cameras or () if c not in scene.rig.cameras]
     if unknown:
         raise ValueError(f"cameras: {unknown} not in the rig's {list(scene.rig.cameras)}")
     cams = [c for c in scene.rig.cameras if not cameras or c in cameras]
-    name = name or scene_name(scenario, seed)
     n_frames = int(np.floor(scene.duration * scene.fps + 1e-9))
     offsets = {cam: int((video_offsets or {}).get(cam, 0)) for cam in cams}
     if any(not 0 <= o < n_frames for o in offsets.values()) or set(video_offsets or {}) - set(cams):
         raise ValueError(f"video_offsets: expected whole frames in [0, {n_frames}) for cameras {cams}, "
                          f"got {video_offsets}")
     frames = {cam: np.arange(offsets[cam], n_frames) for cam in cams}
+    target = _checked_target(Path(out_dir), name, overwrite)
     dry = _dry_speech(scene, voice)
     workers = _default_workers() if workers is None else max(1, int(workers))
     settings = {"rt60_s": rt60, "snr_db": snr_db, "voice": voice, "shutter_s": shutter, "max_order": max_order,
                 "video_offsets_frames": offsets}
     sidecar = json.dumps(describe(scene, settings), indent=2, sort_keys=True) + "\n"
-    labels = format_conditions(empty_labels())
+    truth = ground_truth(scene, frames)
+    extra = {f"{name}_simulation.json": sidecar,
+             f"{name}{CONDITIONS_SUFFIX}": format_conditions(condition_labels(scene, frames, truth))}
+    if scene.effects.shake:
+        extra[f"{name}_shake.csv"] = shake_table(scene, frames)
+    made = not Path(out_dir).exists()
+    try:
+        _write(scene, name, rig, cams, frames, dry, acoustics, shutter, workers, progress, video, truth,
+               overwrite, out_dir, extra)
+    except BaseException:
+        if made and Path(out_dir).is_dir() and not any(Path(out_dir).iterdir()):
+            Path(out_dir).rmdir()  # the run made it and left nothing in it
+        raise
+    return target
+
+
+def _write(scene: Scene, name: str, rig: str | Path, cams: list[str], frames: Mapping[str, np.ndarray],
+           dry: list[np.ndarray], acoustics: Acoustics, shutter: float, workers: int, progress: bool, video: str,
+           truth: Mapping, overwrite: bool, out_dir: str | Path, extra_files: Mapping[str, str]) -> Path:
+    """Render and hear `scene` and write it with `write_av163_sequence` to `out_dir/name`."""
+    n_frames = max(int(f[-1]) + 1 for f in frames.values())
     with single_threaded():  # the parallelism is the worker processes'
         job = _video_job(scene, cams, dry, n_frames, shutter)
         with _Pool(workers, job) as pool:
@@ -148,11 +185,34 @@ def simulate(
             with tqdm(total=total, desc=f"{name} video", unit="frame", disable=not progress, file=sys.stderr) as bar:
                 streams = {cam: _frame_stream(job, cam, frames[cam], pool, bar) for cam in cams}
                 times = {c: f / scene.fps for c, f in frames.items()}
-                path = write_av163_sequence(out_dir, name, rig, streams, times, audio, scene.fs,
-                                            ground_truth(scene, frames), video, overwrite=overwrite,
-                                            extra_files={f"{name}_simulation.json": sidecar,
-                                                         f"{name}{CONDITIONS_SUFFIX}": labels})
-    return path
+                return write_av163_sequence(out_dir, name, rig, streams, times, audio, scene.fs, truth, video,
+                                            overwrite=overwrite, extra_files=extra_files)
+
+
+def checked_name(name: str) -> str:
+    """`name` if it is one plain path component (a sequence folder's name), else ValueError."""
+    if not isinstance(name, str) or not name or name in (".", "..") or name.startswith(".") \
+            or any(c in name for c in "/\\\0:") or Path(name).name != name or Path(name).is_absolute():
+        raise ValueError(f"name: {name!r} is not a plain folder name (no '/', '\\', ':', leading '.', "
+                         f"'.' or '..')")
+    return name
+
+
+def _checked_target(out_dir: Path, name: str, overwrite: bool) -> Path:
+    """The sequence folder `out_dir/name`, checked before any work: inside `out_dir`, and if it exists,
+    a folder this simulator wrote and `overwrite` given."""
+    target = out_dir / name
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"out_dir: {out_dir} is not a folder")
+    if target.resolve().parent != out_dir.resolve():
+        raise ValueError(f"name: {name!r} leads outside {out_dir}")
+    if target.exists() or target.is_symlink():
+        if not overwrite:
+            raise FileExistsError(f"{target}: already exists (pass overwrite=True, --overwrite, to replace it)")
+        if target.is_symlink() or not target.is_dir() or not (target / f"{name}_simulation.json").is_file():
+            raise ValueError(f"{target}: not a sequence written by the simulator (no {name}_simulation.json); "
+                             "not replacing it")
+    return target
 
 
 def simulate_split(split: str, out_dir: str | Path, **options) -> list[Path]:
@@ -165,10 +225,26 @@ def simulate_split(split: str, out_dir: str | Path, **options) -> list[Path]:
     return paths
 
 
+def shake_table(scene: Scene, frames: Mapping[str, np.ndarray]) -> str:
+    """CSV of every shaken frame: `frame,camera,rx_rad,ry_rad,rz_rad`, the rotation vector of the camera's
+    own frame (x_cam' = R(r) x_cam, r in radians) by which that frame was seen; frame is the index among
+    the camera's frames. The calibration files stay nominal."""
+    lines = ["frame,camera,rx_rad,ry_rad,rz_rad"]
+    for cam, numbers in frames.items():
+        index = list(scene.rig.cameras).index(cam)
+        for k, n in enumerate(numbers):
+            turn = shake_rotation(scene, index, int(n))
+            if turn is not None:
+                r = cv2.Rodrigues(turn)[0].ravel()
+                lines.append(f"{k},{cam}," + ",".join(repr(float(v)) for v in r))
+    return "\n".join(lines) + "\n"
+
+
 def describe(scene: Scene, settings: Mapping) -> dict:
-    """A JSON-ready description of the scene: scenario, seed, duration, settings, and per person the
-    height, voice pitch and talk spurts."""
+    """A JSON-ready description of the scene: scenario, seed, duration, settings, conditions, and per
+    person the height, voice pitch and talk spurts."""
     return {"scenario": scene.scenario, "seed": scene.seed, "duration_s": scene.duration, "settings": dict(settings),
+            "conditions": list(scene.conditions),
             "people": {p.id: {"height_m": p.height, "f0_hz": p.f0, "talk_spurts_s": p.speech.intervals.tolist()}
                        for p in scene.people}}
 
@@ -192,10 +268,19 @@ def _audio(scene: Scene, dry: list[np.ndarray], acoustics: Acoustics, pool: Exec
     def track(person) -> Callable[[np.ndarray], np.ndarray]:
         return lambda t: mouth(body(person, t, scene.room.floor_z))
     n = len(dry[0]) if dry else round(scene.duration * scene.fs)
-    talkers = [(d, track(p), p.speech.active(np.arange(n) / scene.fs)) for p, d in zip(scene.people, dry)]
+    t = np.arange(n) / scene.fs
+    talkers = [(d, track(p), p.speech.active(t)) for p, d in zip(scene.people, dry)]
+    sources, diffuse, source = [], None, scene.effects.interferer
+    if source is not None:
+        rng = np.random.default_rng(source.seed)
+        sources.append((interferer_signal(source.kind, source.windows, n, scene.fs, rng), source.position, rng))
+    if scene.effects.noise:
+        envelope = fade_edges(window_value(tuple((a, b, 1.0) for a, b, _ in scene.effects.noise), t, 0.0),
+                              int(0.1 * scene.fs))
+        diffuse = (envelope, scene.effects.noise[0][2], np.random.default_rng([scene.seed, NOISE_STREAM]))
     return simulate_audio(talkers, scene.room.lo, scene.room.hi, scene.rig.mics.positions.numpy(), scene.fs,
                           acoustics, np.random.default_rng([scene.seed, AUDIO_STREAM]),
-                          map_fn=pool.map if pool else map, progress=progress)
+                          map_fn=pool.map if pool else map, progress=progress, sources=sources, diffuse=diffuse)
 
 
 def _frame_stream(job: VideoJob, cam: str, numbers: np.ndarray, pool: Executor | None, bar: tqdm,

@@ -31,7 +31,7 @@ from .geometry import (
     ray_room,
     silhouette,
 )
-from .scene import Appearance, OrientedBox, Room
+from .scene import Appearance, FlatBox, OrientedBox, Room
 from .textures import EMISSIVE, FURNITURE_COLORS, person_albedo, surface_albedo
 
 LIGHT_RANGE = 2.5
@@ -67,6 +67,10 @@ class Exposure:
     ambient: np.ndarray
     lights: np.ndarray
 
+    def scaled(self, level: float) -> Exposure:
+        """The same light at `level` times its strength (a dimmer on every lamp and the daylight)."""
+        return Exposure(self.ambient * level, self.lights * level)
+
     def coefficients(self) -> np.ndarray:
         """(1 + L, 3) float32: ambient first, then each light."""
         return np.concatenate([self.ambient[None], self.lights]).astype(np.float32)
@@ -91,22 +95,34 @@ class CameraRenderer:
         self.noise = noise
         self.depth, self.albedo, self.shading = _background(self, room)
 
-    def draw(self, people: Sequence[PersonState], exposure: Exposure) -> tuple[np.ndarray, np.ndarray]:
-        """Linear RGB image (H, W, 3) float32 of the people in the room (no blur, no noise), and the id
-        buffer (H, W) int16: -1 for the room, else person_index * len(PARTS) + part index."""
+    def draw(self, people: Sequence[PersonState], exposure: Exposure,
+             boxes: Sequence[FlatBox] = ()) -> tuple[np.ndarray, np.ndarray]:
+        """Linear RGB image (H, W, 3) float32 of the people and `boxes` in the room (no blur, no noise),
+        and the id buffer (H, W) int16: -1 for the room and boxes, else person_index * len(PARTS) + part."""
+        depth, background = self._with_boxes(boxes, exposure, self._lit_background(exposure))
         rects, _ = self._layout(people)
-        image, ids, _ = self._draw(people, rects, exposure.coefficients(), self._lit_background(exposure))
+        image, ids, _ = self._draw(people, rects, exposure.coefficients(), background, depth)
         return image.transpose(1, 2, 0), ids
 
-    def frame(self, people: Sequence[PersonState], exposure: Exposure, rng: np.random.Generator) -> np.ndarray:
-        """One video frame (H, W, 3) uint8 RGB: the render, blurred along each person's motion during the
-        exposure, through the camera's colour gain, with sensor noise drawn from `rng`."""
-        background = self._lit_background(exposure)
+    def frame(self, people: Sequence[PersonState], exposure: Exposure, rng: np.random.Generator,
+              boxes: Sequence[FlatBox] = (), shake: np.ndarray | None = None,
+              blur: np.ndarray | None = None) -> np.ndarray:
+        """One video frame (H, W, 3) uint8 RGB: the render (people and `boxes`), blurred along each
+        person's motion during the exposure, then by the camera's own motion `blur` (du, dv) px if given,
+        seen by the camera turned by `shake` (3, 3) (a rotation of its own frame) if given, through the
+        camera's colour gain, with sensor noise drawn from `rng`."""
+        depth, background = self._with_boxes(boxes, exposure, self._lit_background(exposure))
         rects, motion = self._layout(people)
-        image, ids, drawn = self._draw(people, rects, exposure.coefficients(), background)
+        image, ids, drawn = self._draw(people, rects, exposure.coefficients(), background, depth)
         for i, v in motion.items():
             if i in drawn:
                 self._motion_blur(image, background, ids, i, v, drawn[i])
+        if blur is not None and np.hypot(*blur) >= 0.5:
+            kernel = line_kernel(np.asarray(blur, dtype=float))
+            for c in range(3):
+                image[c] = cv2.filter2D(image[c], -1, kernel, borderType=cv2.BORDER_REPLICATE)
+        if shake is not None:
+            image = self._turned(image, shake)
         image *= (self.gain * 255.0)[:, None, None]
         np.clip(image, 0, 255, out=image)
         read, shot = self.noise
@@ -115,16 +131,53 @@ class CameraRenderer:
         np.clip(np.rint(image, out=image), 0, 255, out=image)
         return np.ascontiguousarray(image.astype(np.uint8).transpose(1, 2, 0))
 
+    def _turned(self, image: np.ndarray, shake: np.ndarray) -> np.ndarray:
+        """`image` (3, H, W) as the camera sees it when turned by `shake` (3, 3) about its centre: each
+        output pixel shows the nominal pixel of its turned ray (bilinear; the border repeats)."""
+        rotation = self.camera.extrinsic[:, :3].detach().numpy()
+        rays = self.rays.reshape(-1, 3).astype(np.float64) @ (rotation.T @ shake @ rotation)  # R^T S^T R d
+        with single_threaded():
+            source = self.camera.project(self.origin + rays).reshape(self.height, self.width, 2).astype(np.float32)
+        source = np.nan_to_num(source, nan=-1.0)
+        return np.stack([cv2.remap(image[c], source[..., 0], source[..., 1], cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE) for c in range(3)])
+
     def _lit_background(self, exposure: Exposure) -> np.ndarray:
         """The room alone under `exposure`: (3, H, W) float32."""
         light = np.einsum("kc,kn->cn", exposure.coefficients(), self.shading)
         return (self.albedo * light).reshape(3, self.height, self.width)
 
+    def _with_boxes(self, boxes: Sequence[FlatBox], exposure: Exposure,
+                    background: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The room's depth (H, W) and lit image (3, H, W) with flat-coloured `boxes` cast into them."""
+        if not boxes:
+            return self.depth, background
+        depth, background = self.depth.copy(), background.copy()
+        coeffs = exposure.coefficients()
+        for box in boxes:
+            uv = self.camera.project(torch.from_numpy(bounding_points(box.center, box_extent(box.rotation, box.half))))
+            rect = pixel_rects(uv.numpy()[None], self.width, self.height).get(0)
+            if rect is None:
+                continue
+            s, face = ray_box(self.origin, self.rays[rect], box.center, box.rotation, box.half)
+            closer = s < depth[rect]
+            if not closer.any():
+                continue
+            axis, plus = face[closer] // 2, face[closer] % 2 == 1
+            normal = box.rotation[:, axis].T * np.where(plus, 1.0, -1.0)[:, None]
+            points = self.origin + s[closer][:, None] * self.rays[rect][closer]
+            weights = np.concatenate([np.ones((1, len(points)), np.float32), _diffuse(points, normal, self.lights)])
+            color = np.asarray(box.color, np.float32) * np.einsum("kn,kc->nc", weights, coeffs)
+            depth[rect] = np.where(closer, s, depth[rect])
+            background[:, rect[0], rect[1]][:, closer] = color.T
+        return depth, background
+
     def _draw(self, people: Sequence[PersonState], rects: dict[tuple[int, int], Rect], coeffs: np.ndarray,
-              background: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, Rect]]:
+              background: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, Rect]]:
         """Cast every part (inside its rectangle) into z, id, sphere-coordinate and normal buffers, then
-        shade each person: image (3, H, W), ids (H, W), and each drawn person's pixel rectangle."""
-        zbuf = self.depth.copy()
+        shade each person over `background` (3, H, W) of `depth` (H, W): image (3, H, W), ids (H, W), and
+        each drawn person's pixel rectangle."""
+        zbuf = depth.copy()
         ids = np.full((self.height, self.width), -1, dtype=np.int16)
         ubuf = np.empty((self.height, self.width, 3), np.float32)  # read only where ids says a part is
         nbuf = np.empty((self.height, self.width, 3), np.float32)

@@ -8,7 +8,7 @@ y < -1.6 and every camera's at y < -2.2.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,24 +17,21 @@ import avgeom
 from avgeom import Rig
 
 from .activity import SILENT, conversation
+from .conditions import apply_conditions, condition_names
 from .scene import Person, Scene
-from .staging import Chair, Itinerary, furnished_room, make_person, random_looks, seated
-
-FACING_CAMERAS = np.pi
-"""Yaw of someone on the +x side looking at the cameras (towards -x)."""
-
-SEATS = {"A": (1.0, -0.75, np.pi), "B": (1.0, 0.0, np.pi), "C": (1.0, 0.75, np.pi), "D": (0.4, 1.7, -np.pi / 2)}
-"""Chairs on the table's +x side (A, B, C) and at its +y end (D): (x, y, sitter's yaw)."""
-
-WAYPOINTS = {"south": (1.45, -1.4), "middle": (1.45, 0.0), "north": (1.45, 1.7), "end": (0.8, 1.72),
-             "exit": (1.45, -2.5)}
-"""Walkable points behind the +x chairs and round the +y end, all in every camera's view but "exit"
-(on the way there the walker leaves cam2's view first, then cam3's and cam1's)."""
-
-ROUTES = {"south": ("middle",), "middle": ("south", "north"), "north": ("middle", "end"), "end": ("north",),
-          "exit": ("south",)}
-"""Where a random walk may go next from each waypoint without crossing furniture ("exit" is reached only
-by a planned excursion from "south")."""
+from .staging import (
+    FACING_CAMERAS,
+    ROUTES,
+    SEATS,
+    WAYPOINTS,
+    Chair,
+    Itinerary,
+    furnished_room,
+    make_person,
+    random_looks,
+    seated,
+    table_point,
+)
 
 
 def sot_sit(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scene:
@@ -44,6 +41,24 @@ def sot_sit(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scene:
         own = chairs[int(rng.integers(3))]
         return chairs, [(seated(own).pause(duration), conversation(rng, duration, 1)[0], 0.9)]
     return _scene("sot-sit", seed, duration, rig, cast)
+
+
+def sot_stand(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scene:
+    """One person standing by the whiteboard, presenting: talks with pauses, steps aside now and then."""
+    def cast(rng, shift, duration):
+        return [], [(_presenter(rng, shift, duration, rng.uniform(-0.4, 0.4)), conversation(rng, duration, 1)[0], 0.6)]
+    return _scene("sot-stand", seed, duration, rig, cast)
+
+
+def mot_stand(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scene:
+    """Two people standing side by side by the whiteboard (0.6-0.8 m apart), in conversation."""
+    def cast(rng, shift, duration):
+        y = rng.uniform(-0.4, 0.2)
+        apart = rng.uniform(0.6, 0.8)
+        talk = conversation(rng, duration, 2)
+        return [], [(_presenter(rng, shift, duration, y, step=0.1), talk[0], 0.6),
+                    (_presenter(rng, shift, duration, y + apart, step=0.1), talk[1], 0.6)]
+    return _scene("mot-stand", seed, duration, rig, cast)
 
 
 def sot_walk(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scene:
@@ -93,10 +108,10 @@ def mot_cross(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scen
         routes = []
         for lane, start in ((1.15, -1.7), (1.6, 1.8)):
             y0 = start + rng.uniform(-0.1, 0.1)
-            r = Itinerary(_at(shift, lane, y0), True, -np.sign(y0) * np.pi / 2).pause(rng.uniform(0.3, 1.2))
+            r = Itinerary(table_point(shift, lane, y0), True, -np.sign(y0) * np.pi / 2).pause(rng.uniform(0.3, 1.2))
             while r.t < duration:
                 other_end = -np.sign(r.position[1] - shift[1]) * abs(y0)
-                r.walk(_at(shift, lane, other_end), speed=rng.uniform(0.8, 1.1))
+                r.walk(table_point(shift, lane, other_end), speed=rng.uniform(0.8, 1.1))
                 r.pause(rng.uniform(1.0, 3.0), face=FACING_CAMERAS)
             routes.append(r)
         return [], [(routes[0], talk[0], 0.5), (routes[1], talk[1], 0.5)]
@@ -110,11 +125,11 @@ def mot_occlude(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Sc
     camera in turn."""
     def cast(rng, shift, duration):
         talk = conversation(rng, duration, 2)
-        stand = Itinerary(_at(shift, 1.6, rng.uniform(-0.2, 0.4)), True, FACING_CAMERAS).pause(duration)
-        walk = Itinerary(_at(shift, 1.15, -1.7), True, np.pi / 2).pause(rng.uniform(0.2, 1.0))
+        stand = Itinerary(table_point(shift, 1.6, rng.uniform(-0.2, 0.4)), True, FACING_CAMERAS).pause(duration)
+        walk = Itinerary(table_point(shift, 1.15, -1.7), True, np.pi / 2).pause(rng.uniform(0.2, 1.0))
         while walk.t < duration:
             y = -1.7 if walk.position[1] > shift[1] else 1.8
-            walk.walk(_at(shift, 1.15, y), speed=rng.uniform(0.6, 1.0))
+            walk.walk(table_point(shift, 1.15, y), speed=rng.uniform(0.6, 1.0))
             walk.pause(rng.uniform(0.5, 2.0), face=FACING_CAMERAS)
         return [], [(stand, talk[0], 0.7), (walk, talk[1], 0.4)]
     return _scene("mot-occlude", seed, duration, rig, cast)
@@ -132,20 +147,25 @@ def mot_three(seed: int, duration: float = 15.0, rig: Rig | None = None) -> Scen
 
 
 SCENARIOS: dict[str, Callable[..., Scene]] = {
-    "sot-sit": sot_sit, "sot-walk": sot_walk, "sot2-silent-second": sot2_silent_second,
-    "mot-sit": mot_sit, "mot-cross": mot_cross, "mot-occlude": mot_occlude, "mot-three": mot_three,
+    "sot-sit": sot_sit, "sot-stand": sot_stand, "sot-walk": sot_walk, "sot2-silent-second": sot2_silent_second,
+    "mot-sit": mot_sit, "mot-stand": mot_stand, "mot-cross": mot_cross, "mot-occlude": mot_occlude,
+    "mot-three": mot_three,
 }
 """Scenario name -> function (seed, duration, rig) -> Scene."""
 
 
-def make_scene(scenario: str, seed: int, duration: float | None = None, rig: str | Path | Rig = "av16.3") -> Scene:
+def make_scene(scenario: str, seed: int, duration: float | None = None, rig: str | Path | Rig = "av16.3",
+               conditions: Sequence[str] | str | None = None) -> Scene:
     """The scene of `scenario` (a SCENARIOS name) with `seed` on `rig` (a Rig, a built-in rig's name or a
-    calibration folder); `duration` in seconds (the scenario's default when None)."""
+    calibration folder); `duration` in seconds (the scenario's default when None); `conditions`: names
+    of `conditions.CONDITIONS` or presets (a list or a comma-separated string) to apply."""
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario: unknown {scenario!r}; expected one of {', '.join(SCENARIOS)}")
+    names = condition_names(conditions)  # checked before any work
     rig = rig if isinstance(rig, Rig) else avgeom.load_rig(rig)
     fn = SCENARIOS[scenario]
-    return fn(seed, rig=rig) if duration is None else fn(seed, duration, rig)
+    scene = fn(seed, rig=rig) if duration is None else fn(seed, duration, rig)
+    return apply_conditions(scene, names) if names else scene
 
 
 def _scene(name: str, seed: int, duration: float, rig: Rig | None, cast: Callable) -> Scene:
@@ -163,13 +183,18 @@ def _scene(name: str, seed: int, duration: float, rig: Rig | None, cast: Callabl
     return Scene(rig, room, tuple(people), float(duration), name, int(seed))
 
 
-def _at(shift: np.ndarray, x: float, y: float) -> np.ndarray:
-    """The floor point (x, y) relative to the table's centre `shift` (2,), in world metres."""
-    return shift + np.array([x, y])
-
-
 def _chairs(shift: np.ndarray, names: str) -> list[Chair]:
     return [Chair(shift[0] + SEATS[n][0], shift[1] + SEATS[n][1], SEATS[n][2]) for n in names]
+
+
+def _presenter(rng: np.random.Generator, shift: np.ndarray, duration: float, y: float,
+               step: float = 0.3) -> Itinerary:
+    """Standing at (1.6, y) facing the cameras, stepping up to `step` m along the wall every 4-6 s."""
+    route = Itinerary(table_point(shift, 1.6, y), True, FACING_CAMERAS).pause(rng.uniform(2.0, 4.0))
+    while route.t < duration:
+        route.walk(table_point(shift, 1.6, y + rng.uniform(-step, step)), speed=0.6)
+        route.pause(rng.uniform(4.0, 6.0), face=FACING_CAMERAS + rng.uniform(-0.3, 0.3))
+    return route
 
 
 def _wander(rng: np.random.Generator, shift: np.ndarray, duration: float, start: str, chair: Chair | None,
@@ -177,12 +202,12 @@ def _wander(rng: np.random.Generator, shift: np.ndarray, duration: float, start:
     """A random walk over WAYPOINTS, through `first` (neighbours in ROUTES) before choosing at random:
     pauses facing the cameras, and at "end", maybe a sit on `chair`."""
     here = start
-    route = Itinerary(_at(shift, *WAYPOINTS[here]), True, FACING_CAMERAS).pause(rng.uniform(0.5, 1.5))
+    route = Itinerary(table_point(shift, *WAYPOINTS[here]), True, FACING_CAMERAS).pause(rng.uniform(0.5, 1.5))
     planned = list(first)
     while route.t < duration:
         if here == "end" and chair is not None and rng.random() < 0.6:
             route.sit(chair, rng.uniform(2.0, 5.0)).stand()
         here = planned.pop(0) if planned else str(rng.choice(ROUTES[here]))
-        route.walk(_at(shift, *WAYPOINTS[here]), speed=rng.uniform(0.7, 1.1))
+        route.walk(table_point(shift, *WAYPOINTS[here]), speed=rng.uniform(0.7, 1.1))
         route.pause(rng.uniform(0.8, 3.0), face=FACING_CAMERAS + rng.uniform(-0.4, 0.4))
     return route

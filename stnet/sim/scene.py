@@ -137,17 +137,29 @@ Window = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
+class FlatBox:
+    """A box drawn in one flat colour: centre (3,), rotation (3, 3) (columns: its axes), half sizes (3,), RGB."""
+
+    center: np.ndarray
+    rotation: np.ndarray
+    half: np.ndarray
+    color: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class MovingBox:
     """An oriented box that moves: its centre follows `center` (D = 3, world metres); `rotation` (3, 3)
-    and `half` sizes (3,) as in `OrientedBox`; a flat RGB `color`."""
+    and `half` sizes (3,) as in `OrientedBox`; a flat RGB `color`; it is there during `span` [start, end) s."""
 
     center: Trajectory
     rotation: np.ndarray
     half: np.ndarray
     color: tuple[float, float, float]
+    span: tuple[float, float]
 
-    def at(self, t: float) -> OrientedBox:
-        return OrientedBox(self.center(t), self.rotation, self.half, "panel")
+    def at(self, t: float) -> FlatBox:
+        """The box at time `t` (s)."""
+        return FlatBox(self.center(t), self.rotation, self.half, self.color)
 
 
 @dataclass(frozen=True)
@@ -166,6 +178,7 @@ class Effects:
     """What conditions add to a scene (all empty by default: a plain scene).
 
     light: windows of a light level (fraction of the normal lighting, lamps and ambient alike);
+    flicker: the windows in which the light flickers (their value is unused);
     shake: windows of per-frame camera jitter (RMS rotation angle, radians), drawn per (camera, frame);
     blur: windows of camera motion blur (blur length in pixels), direction drawn per (camera, frame);
     occluders: objects moving through the room; interferer: a directional noise source; noise: windows
@@ -173,6 +186,7 @@ class Effects:
     setting; target: the person most conditions aim at; look_alike: persons dressed alike."""
 
     light: tuple[Window, ...] = ()
+    flicker: tuple[Window, ...] = ()
     shake: tuple[Window, ...] = ()
     blur: tuple[Window, ...] = ()
     occluders: tuple[MovingBox, ...] = ()

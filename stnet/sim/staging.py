@@ -28,6 +28,28 @@ BOTTOMS = [(0.12, 0.14, 0.25), (0.2, 0.2, 0.22), (0.45, 0.38, 0.28), (0.08, 0.08
 PATTERNS = ("solid", "hstripes", "vstripes", "checks", "dots")
 
 
+FACING_CAMERAS = np.pi
+"""Yaw of someone on the +x side looking at the cameras (towards -x)."""
+
+SEATS = {"A": (1.0, -0.75, np.pi), "B": (1.0, 0.0, np.pi), "C": (1.0, 0.75, np.pi), "D": (0.4, 1.7, -np.pi / 2)}
+"""Chairs on the table's +x side (A, B, C) and at its +y end (D): (x, y, sitter's yaw)."""
+
+WAYPOINTS = {"south": (1.45, -1.4), "middle": (1.45, 0.0), "north": (1.45, 1.7), "end": (0.8, 1.72),
+             "exit": (1.45, -2.5)}
+"""Walkable points behind the +x chairs and round the +y end, all in every camera's view but "exit"
+(on the way there the walker leaves cam2's view first, then cam3's and cam1's)."""
+
+ROUTES = {"south": ("middle",), "middle": ("south", "north"), "north": ("middle", "end"), "end": ("north",),
+          "exit": ("south",)}
+"""Where a random walk may go next from each waypoint without crossing furniture ("exit" is reached only
+by a planned excursion from "south")."""
+
+
+def table_point(shift: np.ndarray, x: float, y: float) -> np.ndarray:
+    """The floor point (x, y) relative to the table's centre `shift` (2,), in world metres."""
+    return shift + np.array([x, y])
+
+
 @dataclass(frozen=True)
 class Chair:
     """A chair at floor position (x, y) whose sitter faces `yaw` radians."""

@@ -39,7 +39,7 @@ def speech(activity: SpeechActivity, duration: float, fs: int, f0: float, rng: n
     n = round(duration * fs)
     out = np.zeros(n, dtype=np.float64)
     if voice == "procedural":
-        fill = _procedural_filler(fs, f0, rng)
+        fill = procedural_babble(fs, f0, rng)
     elif voice == "espeak":
         fill = _espeak_filler(fs, f0, rng)
     else:
@@ -82,7 +82,7 @@ def _faded(x: np.ndarray, fade: int = 160) -> np.ndarray:
 # --- procedural voice ---------------------------------------------------------------------------------------
 
 
-def _procedural_filler(fs: int, f0: float, rng: np.random.Generator):
+def procedural_babble(fs: int, f0: float, rng: np.random.Generator):
     """A function n -> n samples of babble from a source-filter voice with pitch `f0`."""
     scale = (f0 / 120.0) ** 0.35  # formants of higher voices (shorter vocal tracts) are higher
 
