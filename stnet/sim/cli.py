@@ -8,20 +8,27 @@ import sys
 import time
 from pathlib import Path
 
+from .conditions import CONDITIONS, PRESETS
 from .pipeline import simulate, simulate_split
 from .scenarios import SCENARIOS
-from .splits import SPLITS
+from .splits import FAMILY, SPLITS
 
 EXAMPLES = """\
 examples:
   stnet simulate sot-walk --seed 3 --out data/sim                 one scene, 15 s, procedural voice
   stnet simulate mot-cross --seed 7 --duration 20 --rt60 0.6 --snr 15 --out data/sim
   stnet simulate sot-sit --seed 1 --voice speech.wav --out data/sim   real speech from a wav file
+  stnet simulate sot-stand --seed 2 --condition dark,interferer --out data/sim   vision and audio fail
   stnet simulate --split av16.3-sim:test --out data/av16.3-sim    the benchmark's test scenes
-  stnet simulate --list                                           scenarios and splits
+  stnet simulate --split av16.3-sim:robust --out data/av16.3-sim  one scene per condition
+  stnet simulate --list                                           scenarios, conditions and splits
 
 scenarios:
-""" + "\n".join(f"  {name:20s}{fn.__doc__.splitlines()[0]}" for name, fn in SCENARIOS.items())
+""" + "\n".join(f"  {name:20s}{fn.__doc__.splitlines()[0]}" for name, fn in SCENARIOS.items()) + """
+
+conditions (--condition):
+""" + "\n".join(f"  {c.name:20s}{c.modality}: {c.summary}" for c in CONDITIONS.values()) + "\n" + "\n".join(
+    f"  {name:20s}{' + '.join(names)}" for name, names in PRESETS.items())
 
 
 def add_simulate_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -35,7 +42,8 @@ def add_simulate_parser(subparsers: argparse._SubParsersAction) -> argparse.Argu
     p.add_argument("scenario", nargs="?", help=f"one of: {', '.join(SCENARIOS)}")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", type=Path, help="output folder; the sequence goes to OUT/<scenario>-s<seed>/")
-    p.add_argument("--split", choices=[*SPLITS, "av16.3-sim"], help="simulate a benchmark split instead")
+    p.add_argument("--split", choices=[*SPLITS, *FAMILY], help="simulate a benchmark split instead")
+    p.add_argument("--condition", help="comma-separated conditions where vision or audio fails (see below)")
     p.add_argument("--duration", type=float, help="seconds (default: the scenario's, 15 s)")
     p.add_argument("--rt60", type=float, default=0.4, help="reverberation time in s, 0 = anechoic (default 0.4)")
     p.add_argument("--snr", type=float, default=30.0, help="microphone noise, dB below the speech (default 30)")
@@ -76,7 +84,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         if args.split:
             paths = simulate_split(args.split, args.out, **options)
         else:
-            paths = [simulate(args.scenario, args.seed, args.out, args.duration, name=args.name, **options)]
+            paths = [simulate(args.scenario, args.seed, args.out, args.duration, name=args.name,
+                              conditions=args.condition, **options)]
     except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as exc:
         print(f"stnet simulate: {exc}", file=sys.stderr)
         return 1
@@ -99,12 +108,21 @@ def _summary(path: Path) -> dict:
 def _list(as_json: bool) -> int:
     if as_json:
         print(json.dumps({"scenarios": {n: f.__doc__.splitlines()[0] for n, f in SCENARIOS.items()},
-                          "splits": {n: [list(e) for e in entries] for n, entries in SPLITS.items()}}, indent=2))
+                          "conditions": {c.name: {"modality": c.modality, "summary": c.summary}
+                                         for c in CONDITIONS.values()},
+                          "presets": {n: list(names) for n, names in PRESETS.items()},
+                          "splits": {n: [e._asdict() for e in entries] for n, entries in SPLITS.items()}}, indent=2))
         return 0
     print("scenarios:")
     for name, fn in SCENARIOS.items():
         print(f"  {name:20s}{fn.__doc__.splitlines()[0]}")
-    print("splits (scenario, seed, duration s):")
+    print("conditions:")
+    for c in CONDITIONS.values():
+        print(f"  {c.name:20s}{c.modality}: {c.summary}")
+    for name, names in PRESETS.items():
+        print(f"  {name:20s}{' + '.join(names)}")
+    print("splits (scenario/seed/duration s[/conditions]):")
     for name, entries in SPLITS.items():
-        print(f"  {name}: " + ", ".join(f"{s}/{seed}/{d:g}" for s, seed, d in entries))
+        print(f"  {name}: " + ", ".join(f"{e.scenario}/{e.seed}/{e.duration:g}" + "".join(f"/{c}" for c in e.conditions)
+                                        for e in entries))
     return 0

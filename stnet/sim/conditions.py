@@ -8,7 +8,8 @@ CONDITIONS), so adding one never changes the draws of another, and a scene witho
 scenario's own, byte for byte.
 
 Most conditions act in one window in the second half of the scene (after a clean stretch, so that a
-tracker has something to lose); `reverb` holds throughout. Window sizes are module constants below.
+tracker has something to lose); the light, shake and blur windows fall where the target moves (a
+tracker blind to a still target loses nothing); `reverb` holds throughout. Window sizes are module constants below.
 """
 
 from __future__ import annotations
@@ -110,6 +111,20 @@ def _late(rng: np.random.Generator, duration: float, length: float) -> float:
     return float(rng.uniform(lo, max(lo, duration - length - 1.0)))
 
 
+def _busy(scene: Scene, rng: np.random.Generator, length: float) -> float:
+    """A window start in the second half (as `_late`) where the target moves: among the starts on a
+    0.2 s grid, one whose head path over the window is in the longest third (a tracker that loses
+    sight of a still target loses nothing)."""
+    lo = max(1.0, 0.45 * scene.duration)
+    starts = np.arange(lo, max(lo, scene.duration - length - 1.0) + 1e-9, 0.2)
+    if len(starts) < 3:
+        return _late(rng, scene.duration, length)
+    t = starts[:, None] + np.linspace(0.0, length, 12)
+    head = body(_target(scene), t.ravel(), scene.room.floor_z).center[:, 0].reshape(len(starts), 12, 3)
+    path = np.linalg.norm(np.diff(head, axis=1), axis=-1).sum(axis=1)
+    return float(rng.choice(starts[path >= np.quantile(path, 2 / 3)]))
+
+
 def _with(scene: Scene, **changes) -> Scene:
     return dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes))
 
@@ -141,7 +156,7 @@ def _shift(scene: Scene) -> np.ndarray:
 
 def _dark(scene: Scene, rng: np.random.Generator) -> Scene:
     off = rng.uniform(1.0, 3.0)
-    start = _late(rng, scene.duration, DIM_S + off)
+    start = _busy(scene, rng, DIM_S + off)
     dim, off = (start, start + DIM_S, DIM_LEVEL), (start + DIM_S, start + DIM_S + off, OFF_LEVEL)
     return _with(scene, light=(*scene.effects.light, dim, off))
 
@@ -153,7 +168,7 @@ def _dark_on(view: View) -> dict[str, np.ndarray]:
 def _flicker(scene: Scene, rng: np.random.Generator) -> Scene:
     """Segments of 40-160 ms alternate between near darkness (2-8 %) and 50-100 % light for 2-3 s."""
     length = rng.uniform(2.0, 3.0)
-    start = _late(rng, scene.duration, length)
+    start = _busy(scene, rng, length)
     t, low, segments = start, True, []
     while t < start + length:
         d = min(rng.uniform(0.04, 0.16), start + length - t)
@@ -351,10 +366,12 @@ def _out_of_view_on(view: View) -> dict[str, np.ndarray]:
     return {p.id: ~_in_image(view, p.id) for p in view.scene.people}
 
 
-def _window(effect: str, length: tuple[float, float], value: Callable[[np.random.Generator], float]):
+def _window(effect: str, length: tuple[float, float], value: Callable[[np.random.Generator], float],
+            busy: bool = False):
+    """A condition that adds one window of `effect` (in the second half; where the target moves if `busy`)."""
     def apply(scene: Scene, rng: np.random.Generator) -> Scene:
         n = rng.uniform(*length)
-        start = _late(rng, scene.duration, n)
+        start = _busy(scene, rng, n) if busy else _late(rng, scene.duration, n)
         return _with(scene, **{effect: (*getattr(scene.effects, effect), (start, start + n, value(rng)))})
     return apply
 
@@ -447,9 +464,9 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
     Condition("out-of-view", "vision", "the target walks out of every view for 1.5-2.5 s and back",
               _out_of_view, _out_of_view_on),
     Condition("shake", "vision", f"the cameras shake ({np.degrees(SHAKE_RMS):.1f} deg RMS per frame) for 2.5-4 s",
-              _window("shake", (2.5, 4.0), lambda rng: SHAKE_RMS), _window_on("shake")),
+              _window("shake", (2.5, 4.0), lambda rng: SHAKE_RMS, busy=True), _window_on("shake")),
     Condition("blur", "vision", f"strong camera motion blur ({BLUR_PX[0]:g}-{BLUR_PX[1]:g} px) for 2-3.5 s",
-              _window("blur", (2.0, 3.5), lambda rng: float(rng.uniform(*BLUR_PX))), _window_on("blur")),
+              _window("blur", (2.0, 3.5), lambda rng: float(rng.uniform(*BLUR_PX)), busy=True), _window_on("blur")),
     Condition("interferer", "audio", f"a loudspeaker or fan {INTERFERER_DB:g} dB above the talkers for 3-4.5 s",
               _interferer, _interferer_on),
     Condition("target-silent", "audio", "the target is silent for two 2-3.5 s stretches while another talks",

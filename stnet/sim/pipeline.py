@@ -216,12 +216,13 @@ def _checked_target(out_dir: Path, name: str, overwrite: bool) -> Path:
 
 
 def simulate_split(split: str, out_dir: str | Path, **options) -> list[Path]:
-    """Simulate every scene of a benchmark split ("av16.3-sim:train", ":test", or "av16.3-sim" for
-    both) into `out_dir/<part>/<scenario>-s<seed>/`; `options` go to `simulate`."""
+    """Simulate every scene of a benchmark split (a `splits.SPLITS` name, or "av16.3-sim" for its train
+    and test parts) into `out_dir/<part>/<scenario>-s<seed>/`; `options` go to `simulate`."""
     paths = []
     for part, entries in split_entries(split).items():
-        for scenario, seed, duration in entries:
-            paths.append(simulate(scenario, seed, Path(out_dir) / part.split(":")[1], duration, **options))
+        for spec in entries:
+            paths.append(simulate(spec.scenario, spec.seed, Path(out_dir) / part.split(":")[1], spec.duration,
+                                  conditions=spec.conditions, **options))
     return paths
 
 
@@ -366,9 +367,9 @@ def split_sequences(split: str, root: str | Path | None = None, **options) -> li
     base = Path(root or os.environ.get(DATA_ROOT_ENV, "data")) / split.split(":")[0]
     sequences = []
     for part, entries in split_entries(split).items():
-        for scenario, seed, duration in entries:
-            folder = base / part.split(":")[1] / scene_name(scenario, seed)
+        for spec in entries:
+            folder = base / part.split(":")[1] / scene_name(spec.scenario, spec.seed)
             if not folder.is_dir():
-                simulate(scenario, seed, folder.parent, duration, **options)
+                simulate(spec.scenario, spec.seed, folder.parent, spec.duration, conditions=spec.conditions, **options)
             sequences.append(read_av163_sequence(folder))
     return sequences

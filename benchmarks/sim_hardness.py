@@ -1,0 +1,114 @@
+"""Does each simulator condition break the modality it targets? `python benchmarks/sim_hardness.py`
+
+For each condition, one scene of it (the `av16.3-sim:robust` test scene of that condition unless
+--seed-offset moves the seed) is simulated (cached under --out), and the baseline of the modality runs
+on every camera: OpenCV's CSRT for vision conditions, the audio-only stGCF peak (`ao`) for audio ones.
+The error of every (frame, person) with ground truth is pooled inside the condition's labelled frames
+(phases "on" and "after") and outside every label of that modality; `reverb`, which holds throughout,
+is compared with the same scene without it. Targets (issue): CSRT's MAE inside >= 3x outside or its
+ACC 30 points lower; the stGCF's MAE inside >= 2x outside. Prints a table; --json writes the rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stnet.data import read_av163_sequence
+from stnet.evaluate import estimates, ground_truth, run_method
+from stnet.sim import read_conditions, simulate
+from stnet.sim.conditions import CONDITIONS
+from stnet.sim.splits import ROBUST_TEST, scene_name
+
+
+def errors(sequence, cam: str, method: str) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Persons, per-(frame, person) 2D errors (F, K) px (NaN without ground truth) and half face-box
+    diagonals (F, K) of `method` on (sequence, cam)."""
+    truth = ground_truth(sequence, cam)
+    uv, _ = estimates(run_method(method, None, sequence, cam), truth.persons, len(truth.uv))
+    return truth.persons, np.linalg.norm(uv - truth.uv, axis=-1), truth.diagonal / 2
+
+
+def pooled(err: np.ndarray, half: np.ndarray, mask: np.ndarray) -> tuple[float, float, int]:
+    """MAE (px), ACC (%) and count over the (frame, person) pairs of `mask` that have ground truth."""
+    has = mask & np.isfinite(half)
+    if not has.any():
+        return math.nan, math.nan, 0
+    e = err[has]
+    ok = np.where(np.isfinite(e), e <= half[has], False)
+    return float(np.nanmean(e)), 100.0 * float(ok.mean()), int(has.sum())
+
+
+def measure(name: str, scenario: str, seed: int, duration: float, out: Path) -> dict:
+    condition = CONDITIONS[name]
+    method = "csrt" if condition.modality == "vision" else "ao"
+    folder = out / f"{scene_name(scenario, seed)}-{name}"
+    if not folder.is_dir():
+        simulate(scenario, seed, out, duration, name=folder.name, conditions=[name], progress=False)
+    twin = None
+    if name == "reverb":
+        twin = out / scene_name(scenario, seed)
+        if not twin.is_dir():
+            simulate(scenario, seed, out, duration, progress=False)
+    labels = read_conditions(folder)
+    seq = read_av163_sequence(folder)
+    inside, outside = ([], [], []), ([], [], [])
+    for cam in seq.cameras:
+        persons, err, half = errors(seq, cam, method)
+        f = len(err)
+        mine = np.stack([labels.mask(cam, name, p, f) for p in persons], 1)
+        other = np.stack([labels.any_mask(cam, p, f, condition.modality) for p in persons], 1)
+        if twin is None:
+            for bucket, mask in ((inside, mine), (outside, ~other)):
+                bucket[0].append(err[mask])
+                bucket[1].append(half[mask])
+        else:
+            inside[0].append(err.ravel())
+            inside[1].append(half.ravel())
+            _, err2, half2 = errors(read_av163_sequence(twin), cam, method)
+            outside[0].append(err2.ravel())
+            outside[1].append(half2.ravel())
+    row = {"condition": name, "modality": condition.modality, "scene": f"{scenario}/{seed}", "method": method}
+    for key, (e, h, _) in (("in", inside), ("out", outside)):
+        e, h = np.concatenate(e), np.concatenate(h)
+        row[f"mae_{key}_px"], row[f"acc_{key}"], row[f"n_{key}"] = pooled(e, h, np.ones(e.shape, bool))
+    row["mae_ratio"] = row["mae_in_px"] / row["mae_out_px"]
+    row["acc_drop"] = row["acc_out"] - row["acc_in"]
+    target = 3.0 if method == "csrt" else 2.0
+    row["met"] = bool(row["mae_ratio"] >= target or (method == "csrt" and row["acc_drop"] >= 30))
+    return row
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("data/hardness"), help="scene cache (default data/hardness)")
+    parser.add_argument("--conditions", help="comma-separated subset (default: all)")
+    parser.add_argument("--seed-offset", type=int, default=0, help="add this to each scene's seed")
+    parser.add_argument("--json", type=Path, help="also write the rows to this file")
+    args = parser.parse_args()
+    wanted = args.conditions.split(",") if args.conditions else list(CONDITIONS)
+    rows = []
+    print(f"{'condition':18s}{'scene':24s}{'method':7s}{'MAE in':>8s}{'MAE out':>8s}{'ratio':>7s}"
+          f"{'ACC in':>8s}{'ACC out':>8s}{'n in':>7s}{'n out':>7s}  met")
+    for scenario, seed, duration, conditions in ROBUST_TEST:
+        if len(conditions) != 1 or conditions[0] not in wanted:
+            continue
+        start = time.perf_counter()
+        r = measure(conditions[0], scenario, seed + args.seed_offset, duration, args.out)
+        rows.append(r)
+        print(f"{r['condition']:18s}{r['scene']:24s}{r['method']:7s}{r['mae_in_px']:8.1f}{r['mae_out_px']:8.1f}"
+              f"{r['mae_ratio']:7.1f}{r['acc_in']:8.1f}{r['acc_out']:8.1f}{r['n_in']:7d}{r['n_out']:7d}  "
+              f"{'yes' if r['met'] else 'NO'}  ({time.perf_counter() - start:.0f} s)", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    return 0 if all(r["met"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
