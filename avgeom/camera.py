@@ -13,9 +13,10 @@ be orthonormal: for AV16.3 it is K^-1 Pmat A^-1, which carries the alignment's s
 
 Distortion calls kornia's `distort_points` on normalised coordinates (identity K, flattened points, so
 its batching trap cannot occur); the skew, which kornia ignores, is applied here. Undistortion uses
-Newton's method with the analytic Jacobian: the fixed-point iteration of Bouguet and kornia
-(`undistort_points`) leaves up to 6e-5 px after 20 steps in the corners of AV16.3's cam2, while Newton
-reaches 1e-13 px in 5 steps at about half the cost (measured; see tests/test_camera.py).
+Newton's method with the analytic Jacobian: on a 2 px grid of each AV16.3 image, corners included, it
+reaches <= 1e-13 px (the float64 floor) in 5 steps, where the fixed-point iteration of Bouguet and kornia
+(`undistort_points`) still leaves 1.2e-4 px after 20 iterations in cam2's corners (measured in
+tests/test_camera.py::test_newton_undistortion_against_kornia_fixed_point).
 """
 
 from __future__ import annotations
@@ -161,6 +162,13 @@ class Camera:
         """
         uv = _points(uv, "uv", 2)
         d = as_tensor(depth, "depth", uv.dtype)
+        try:
+            shape = torch.broadcast_shapes(uv.shape[:-1], d.shape)
+        except RuntimeError:
+            raise ValueError(f"uv, depth: the depths {tuple(d.shape)} do not broadcast against the pixels' leading "
+                             f"dimensions {tuple(uv.shape[:-1])} (uv has shape {tuple(uv.shape)})") from None
+        if shape != uv.shape[:-1]:
+            uv = uv.expand(*shape, 2)
         _require_positive_depth(d)
         rays = self._rays(uv)
         M_inv, b = self._camera_to_world(uv.dtype)
@@ -225,9 +233,11 @@ def undistort_normalized(
     Starts from x = xd / radial(xd) (one radial fixed-point step) and solves distort(x) = xd with the
     analytic 2x2 Jacobian until no step exceeds 1e-12 (float64; 1e-6 in float32, its rounding floor);
     differentiable (autograd through the steps). `dist` = (k1, k2, p1, p2, k3). AV16.3's cameras
-    converge to ≤ 1e-11 px in 4 steps.
+    converge to <= 1e-13 px in 5 steps (see the module docstring).
     """
     k1, k2, p1, p2, k3 = dist.unbind()
+    if xd.numel() == 0:
+        return xd.clone()
     tol = 1e-12 if xd.dtype == torch.float64 else 1e-6
     u, v = xd[..., 0], xd[..., 1]
     r2 = u * u + v * v

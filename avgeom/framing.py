@@ -12,13 +12,13 @@ At 16 kHz, 25 fps, 640 / 320 samples this is the paper's ``a = 2 f - 2``: the 40
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
+from ._checks import check_rate
 from ._convert import as_tensor, returns_input_kind
 
 _TIME_TOL = 1e-9
@@ -37,15 +37,15 @@ class Framing:
     hop: int
 
     def __post_init__(self) -> None:
-        if not (self.fs > 0 and math.isfinite(self.fs)):
-            raise ValueError(f"fs: expected a positive sample rate in Hz, got {self.fs!r}")
+        object.__setattr__(self, "fs", check_rate(self.fs, "fs"))
         if not (isinstance(self.length, int) and isinstance(self.hop, int) and self.length >= 2 and self.hop >= 1):
             raise ValueError(f"length, hop: expected integers >= 2 and >= 1 samples, got {self.length!r}, {self.hop!r}")
 
     @classmethod
     def from_seconds(cls, fs: float, length_s: float = 0.04, hop_s: float = 0.02) -> Framing:
         """Frames of `length_s` seconds every `hop_s` seconds, rounded to whole samples."""
-        return cls(float(fs), round(length_s * fs), round(hop_s * fs))
+        fs, length_s, hop_s = check_rate(fs, "fs"), check_rate(length_s, "length_s"), check_rate(hop_s, "hop_s")
+        return cls(fs, round(length_s * fs), round(hop_s * fs))
 
     def window(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:
         """The symmetric Hamming window, (length,)."""
@@ -78,7 +78,7 @@ class Framing:
     def audio_frame(self, video_frame: Any, fps: float) -> Any:
         """The audio frame belonging to video frame(s) `video_frame` at `fps`: the last one that is complete
         at the video frame's timestamp. May be negative for the first video frames (no audio yet)."""
-        end = np.asarray(video_frame, dtype=np.float64) * (self.fs / fps)
+        end = np.asarray(video_frame, dtype=np.float64) * (self.fs / check_rate(fps, "fps"))
         a = np.floor((end - self.length) / self.hop + _TIME_TOL).astype(np.int64)
         return int(a) if a.ndim == 0 else a
 
@@ -86,7 +86,7 @@ class Framing:
         """The first video frame at `fps` whose timestamp is at or after the end of audio frame(s)
         `audio_frame`, so the inverse of `audio_frame` on the frames it returns."""
         end = np.asarray(audio_frame, dtype=np.float64) * self.hop + self.length
-        f = np.ceil(end * (fps / self.fs) - _TIME_TOL).astype(np.int64)
+        f = np.ceil(end * (check_rate(fps, "fps") / self.fs) - _TIME_TOL).astype(np.int64)
         return int(f) if f.ndim == 0 else f
 
 

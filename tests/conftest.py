@@ -15,15 +15,13 @@ settings.register_profile("thorough", max_examples=1000, deadline=None)
 settings.register_profile("dev", max_examples=20, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
 
-SHARED_AV163 = Path(__file__).resolve().parents[2] / "shared" / "data" / "av163"
+AV163_DATA = Path(__file__).resolve().parent / "data" / "av163"
 
 
 @pytest.fixture(scope="session")
 def av163_data() -> Path:
-    """The real AV16.3 figures (calibration.json, gt/) beside the checkout, or skip."""
-    if not (SHARED_AV163 / "calibration.json").is_file():
-        pytest.skip("the AV16.3 figures (../shared/data/av163 beside the checkout) are not present")
-    return SHARED_AV163
+    """The real AV16.3 figures (calibration.json, gt/) kept in tests/data/av163 (see its README)."""
+    return AV163_DATA
 
 
 @pytest.fixture(scope="session")

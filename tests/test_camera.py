@@ -9,7 +9,6 @@ import torch
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-import avgeom
 from avgeom import Camera, image_grid
 
 AV163_CAMERAS = ["cam1", "cam2", "cam3"]
@@ -188,8 +187,11 @@ def test_points_behind_camera_give_nan(rig):
     assert cam.depth(behind)[0] < 0
     assert np.isnan(cam.project(behind)).all()
     assert not cam.is_visible(behind)[0]
-    on_plane = cam.center.numpy()[None] + 1e-3 * np.array([[1.0, 0.0, 0.0]])
-    assert np.isnan(cam.project(on_plane)).all() or cam.depth(on_plane)[0] > 0
+    # on the principal plane (camera-frame z = 0, 0.5 m beside the centre), whatever the rounding of z
+    E = cam.extrinsic.numpy()
+    on_plane = np.linalg.solve(E[:, :3], np.array([0.5, 0.2, 0.0]) - E[:, 3])[None]
+    assert abs(cam.depth(on_plane)[0]) < 1e-12
+    assert np.isnan(cam.project(on_plane)).all() and not cam.is_visible(on_plane)[0]
 
 
 def test_far_off_axis_point_is_not_folded_into_the_image(rig):
@@ -316,6 +318,42 @@ def test_valid_radius_bounds_monotonic_region():
     assert no_fold.valid_radius == np.inf
 
 
-def test_avgeom_api_names():
-    for name in ("Camera", "MicArray", "load_rig", "image_grid", "box_grid"):
-        assert hasattr(avgeom, name)
+def test_shape_errors_name_the_arguments_and_empty_in_gives_empty_out(rig):
+    cam = rig.cameras["cam1"]
+    with pytest.raises(ValueError, match=r"uv, depth: the depths \(4,\) do not broadcast against .* \(5,\)"):
+        cam.backproject(np.zeros((5, 2)), np.ones(4))
+    assert cam.backproject(np.zeros((0, 2)), np.ones(0)).shape == (0, 3)
+    assert cam.backproject(np.zeros((2, 0, 2)), 1.0).shape == (2, 0, 3)
+    assert cam.depth_planes(np.zeros((0, 2)), [1.0, 2.0]).shape == (2, 0, 3)
+    assert cam.project(np.zeros((0, 3))).shape == (0, 2) and cam.depth(np.zeros((0, 3))).shape == (0,)
+    # a depth per pixel row broadcasts like numpy: (3, 1) against (3, 4)
+    X = cam.backproject(np.full((3, 4, 2), 100.0), np.array([[1.0], [2.0], [3.0]]))
+    np.testing.assert_allclose(cam.depth(X), np.repeat([[1.0], [2.0], [3.0]], 4, axis=1))
+
+
+def test_newton_undistortion_against_kornia_fixed_point(rig):
+    """The figure in avgeom/camera.py: Newton reaches <= 1e-13 px in 5 steps on every AV16.3 camera (the
+    float64 floor), where kornia's fixed-point `undistort_points` leaves > 1e-5 px after 20 iterations in
+    cam2's corners; run to 100 iterations, kornia agrees with Newton (an independent check)."""
+    from kornia.geometry.calibration import distort_points, undistort_points
+
+    from avgeom.camera import undistort_normalized
+
+    eye = torch.eye(3, dtype=torch.float64)
+    worst_kornia_20 = 0.0
+    for cam in rig.cameras.values():
+        uv = torch.as_tensor(image_corners_and_grid(cam))
+        K = cam.K
+        y = (uv[:, 1] - K[1, 2]) / K[1, 1]
+        xd = torch.stack([(uv[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0], y], dim=-1)
+        scale = torch.stack([K[0, 0], K[1, 1]])
+
+        def residual_px(x, cam=cam, xd=xd, scale=scale):
+            return float(((distort_points(x, eye, cam.dist) - xd) * scale).norm(dim=-1).max())
+
+        newton = undistort_normalized(xd, cam.dist, max_steps=5)
+        assert residual_px(newton) <= 1e-13
+        worst_kornia_20 = max(worst_kornia_20, residual_px(undistort_points(xd[None], eye, cam.dist, num_iters=20)[0]))
+        converged = undistort_points(xd[None], eye, cam.dist, num_iters=100)[0]
+        assert float(((converged - newton) * scale).norm(dim=-1).max()) <= 1e-11
+    assert worst_kornia_20 > 1e-5

@@ -9,8 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from avgeom.mics import all_pairs
-from avgeom.tdoa import LagTable, lag_table, max_lag_samples, tdoa
+from avgeom import AcousticSetup, Framing, LagTable, all_pairs, gcf_at, lag_table, max_lag_samples, tdoa
+from avgeom.roomsim import simulate
 
 coords = st.floats(-5, 5, allow_nan=False, allow_infinity=False)
 points = arrays(np.float64, st.tuples(st.integers(1, 6), st.just(3)), elements=coords)
@@ -112,3 +112,31 @@ def test_lag_table_bad_input():
         tdoa([0, 0, 1], m, [[0, 16]])
     with pytest.raises(ValueError, match=r"points: expected shape \(..., 3\)"):
         tdoa([0, 1], m)
+
+
+RATE_TAKERS = {
+    "tdoa c": lambda r: tdoa(np.ones((2, 3)), av163_mics(), c=r),
+    "max_lag_samples fs": lambda r: max_lag_samples(av163_mics(), r),
+    "max_lag_samples c": lambda r: max_lag_samples(av163_mics(), 16000, c=r),
+    "lag_table lag_rate": lambda r: lag_table(np.ones((2, 3)), av163_mics(), r),
+    "lag_table c": lambda r: lag_table(np.ones((2, 3)), av163_mics(), 16000, c=r),
+    "gcf_at lag_rate": lambda r: gcf_at(np.zeros((1, 120, 97)), np.ones((2, 3)), av163_mics(), r),
+    "gcf_at c": lambda r: gcf_at(np.zeros((1, 120, 97)), np.ones((2, 3)), av163_mics(), 16000, c=r),
+    "AcousticSetup fs": lambda r: AcousticSetup(av163_mics(), None, r),
+    "AcousticSetup c": lambda r: AcousticSetup(av163_mics(), None, 16000, c=r),
+    "Framing fs": lambda r: Framing(r, 640, 320),
+    "Framing.from_seconds fs": lambda r: Framing.from_seconds(r),
+    "Framing.audio_frame fps": lambda r: Framing.from_seconds(16000).audio_frame(10, r),
+    "Framing.video_frame fps": lambda r: Framing.from_seconds(16000).video_frame(10, r),
+    "simulate fs": lambda r: simulate(np.zeros(100), [0.0, 0.0, 1.0], av163_mics(), r),
+    "simulate c": lambda r: simulate(np.zeros(100), [0.0, 0.0, 1.0], av163_mics(), 16000, c=r),
+}
+
+
+@pytest.mark.parametrize("taker", sorted(RATE_TAKERS))
+@pytest.mark.parametrize("rate", [0, 0.0, -340.0, float("nan"), float("inf"), "fast", None])
+def test_every_rate_and_speed_of_sound_is_checked(taker, rate):
+    """c = 0 used to raise ZeroDivisionError and c < 0, fs <= 0 or NaN passed silently."""
+    name = taker.rsplit(" ", 1)[1]
+    with pytest.raises(ValueError, match=rf"^{name}: expected a finite number > 0, got "):
+        RATE_TAKERS[taker](rate)

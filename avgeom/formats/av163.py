@@ -23,6 +23,7 @@ import numpy as np
 import scipy.io
 
 from .errors import CalibrationFormatError, check_matrix, mat_field, read_text
+from .matfile import load_mat
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,10 @@ def read_rad(path: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
     K = np.array([values[k] for k in _RAD_K]).reshape(3, 3)
     check_matrix(path, "K", K, (3, 3), invertible=True)
     kc = np.array([values[f"kc{i}"] for i in range(1, 5)])
-    return K, kc, values.get("alpha_c", 0.0)
+    alpha = values.get("alpha_c", 0.0)
+    check_matrix(path, "kc", kc, (4,))
+    check_matrix(path, "alpha_c", np.array(alpha), ())
+    return K, kc, alpha
 
 
 def write_rad(path: str | Path, K: np.ndarray, kc: np.ndarray, alpha_c: float = 0.0) -> None:
@@ -129,6 +133,8 @@ def read_cam_mat(path: str | Path) -> list[Av163Camera]:
             raise CalibrationFormatError(path, f"{where}.kc: expected 4 or 5 values, got {kc.size}")
         if alpha.size != 1:
             raise CalibrationFormatError(path, f"{where}.alpha_c: expected one number, got {alpha.size}")
+        check_matrix(path, f"{where}.kc", kc, kc.shape)
+        check_matrix(path, f"{where}.alpha_c", alpha, (1,))
         out.append(Av163Camera(P, K, kc, float(alpha[0])))
     return out
 
@@ -158,9 +164,4 @@ def write_mic_pos(path: str | Path, positions: np.ndarray, **other_fields: Any) 
 
 
 def _loadmat(path: Path) -> Any:
-    if not path.is_file():
-        raise CalibrationFormatError(path, "file not found")
-    try:
-        return scipy.io.loadmat(str(path), squeeze_me=True, struct_as_record=False)
-    except Exception as exc:  # scipy raises several types for a damaged file
-        raise CalibrationFormatError(path, f"not a readable MATLAB .mat file ({exc})") from None
+    return load_mat(path)

@@ -2,8 +2,12 @@
 
 `camData` fields read by name: `R` (3x3), `T` (3,), `K` (3x3), `kc` (5,, OpenCV order k1 k2 p1 p2 k3),
 `ImgSize` ([rows, cols], MATLAB's size order), and, when present, `map` (uint8 undistortion validity
-mask). The model is OpenCV's: X_cam = R X + T. No numbers are hard-coded: CAV3D's calibration ships
-only with the corpus.
+mask). The model is OpenCV's: X_cam = R X + T, with R a rotation: orthonormal to `ROTATION_TOL` and
+det R = +1 (a reflection or a scaled matrix is a damaged file). No numbers are hard-coded: CAV3D's
+calibration ships only with the corpus.
+
+The microphone file (`MA0_pos.mat`) stores one column per microphone (3xM), the corpus layout; an Mx3
+matrix (M != 3) is read as one row per microphone. A 3x3 matrix is always read in the corpus layout.
 """
 
 from __future__ import annotations
@@ -16,6 +20,9 @@ import scipy.io
 
 from .av163 import _loadmat
 from .errors import CalibrationFormatError, check_matrix, mat_field
+
+ROTATION_TOL = 1e-6
+"""Largest |R R^T - I| entry and |det R - 1| accepted for a camera rotation (the corpus stores doubles)."""
 
 
 @dataclass(frozen=True)
@@ -37,12 +44,20 @@ def read_cav3d_camera(path: str | Path) -> Cav3dCamera:
     kc = np.asarray(mat_field(path, cd, "kc", "camData.kc"), dtype=float).reshape(-1)
     size = np.asarray(mat_field(path, cd, "ImgSize", "camData.ImgSize"), dtype=float).reshape(-1)
     check_matrix(path, "camData.R", R, (3, 3), invertible=True)
+    orthonormal = float(np.abs(R @ R.T - np.eye(3)).max())
+    det = float(np.linalg.det(R))
+    if orthonormal > ROTATION_TOL or abs(det - 1) > ROTATION_TOL:
+        raise CalibrationFormatError(
+            path, f"camData.R: expected a rotation (orthonormal, det +1, to {ROTATION_TOL:g}); "
+            f"got max |R R^T - I| = {orthonormal:.3g}, det R = {det:.6g}")
     check_matrix(path, "camData.T", T, (3,))
     check_matrix(path, "camData.K", K, (3, 3), invertible=True)
     if kc.size not in (4, 5) or not np.isfinite(kc).all():
         raise CalibrationFormatError(path, f"camData.kc: expected 4 or 5 finite values, got {kc.size}")
-    if size.size < 2 or (size[:2] <= 0).any() or (size[:2] != np.round(size[:2])).any():
-        raise CalibrationFormatError(path, f"camData.ImgSize: expected [rows, cols] > 0, got {size.tolist()}")
+    if size.size < 2 or not np.isfinite(size[:2]).all() or (size[:2] <= 0).any() \
+            or (size[:2] != np.round(size[:2])).any() or (size[:2] > 1 << 16).any():
+        raise CalibrationFormatError(path, f"camData.ImgSize: expected [rows, cols] whole numbers in 1 ... 65536, "
+                                           f"got {size.tolist()}")
     valid_map = getattr(cd, "map", None)
     return Cav3dCamera(R, T, K, kc, (int(size[0]), int(size[1])),
                        None if valid_map is None else np.asarray(valid_map, dtype=np.uint8))
@@ -77,7 +92,7 @@ def read_cav3d_mics(path: str | Path, variable: str | None = None) -> np.ndarray
     pos = np.asarray(mat_field(path, data, variable), dtype=float)
     if pos.ndim != 2 or 3 not in pos.shape:
         raise CalibrationFormatError(path, f"{variable}: expected a 3xM or Mx3 matrix, got shape {pos.shape}")
-    pos = pos.T if pos.shape[0] == 3 and pos.shape[1] != 3 else pos
+    pos = pos.T if pos.shape[0] == 3 else pos  # the corpus layout, 3xM (3x3 included); else Mx3
     check_matrix(path, variable, pos, pos.shape)
     return pos.copy()
 
