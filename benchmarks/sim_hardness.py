@@ -45,17 +45,17 @@ def pooled(err: np.ndarray, half: np.ndarray, mask: np.ndarray) -> tuple[float, 
     return float(np.nanmean(e)), 100.0 * float(ok.mean()), int(has.sum())
 
 
-def measure(name: str, scenario: str, seed: int, duration: float, out: Path) -> dict:
+def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cameras: list[str] | None = None) -> dict:
     condition = CONDITIONS[name]
     method = "csrt" if condition.modality == "vision" else "ao"
     folder = out / f"{scene_name(scenario, seed)}-{name}"
     if not folder.is_dir():
-        simulate(scenario, seed, out, duration, name=folder.name, conditions=[name], progress=False)
+        simulate(scenario, seed, out, duration, name=folder.name, conditions=[name], progress=False, cameras=cameras)
     twin = None
     if name == "reverb":
         twin = out / scene_name(scenario, seed)
         if not twin.is_dir():
-            simulate(scenario, seed, out, duration, progress=False)
+            simulate(scenario, seed, out, duration, progress=False, cameras=cameras)
     labels = read_conditions(folder)
     seq = read_av163_sequence(folder)
     inside, outside = ([], [], []), ([], [], [])
@@ -89,6 +89,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("data/hardness"), help="scene cache (default data/hardness)")
     parser.add_argument("--conditions", help="comma-separated subset (default: all)")
+    parser.add_argument("--cameras", help="comma-separated cameras to simulate (default: all; a quick check)")
+    parser.add_argument("--scenario", help="use this scenario instead of each condition's test scenario")
     parser.add_argument("--seed-offset", type=int, default=0, help="add this to each scene's seed")
     parser.add_argument("--json", type=Path, help="also write the rows to this file")
     args = parser.parse_args()
@@ -100,7 +102,8 @@ def main() -> int:
         if len(conditions) != 1 or conditions[0] not in wanted:
             continue
         start = time.perf_counter()
-        r = measure(conditions[0], scenario, seed + args.seed_offset, duration, args.out)
+        r = measure(conditions[0], args.scenario or scenario, seed + args.seed_offset, duration, args.out,
+                    args.cameras.split(",") if args.cameras else None)
         rows.append(r)
         print(f"{r['condition']:18s}{r['scene']:24s}{r['method']:7s}{r['mae_in_px']:8.1f}{r['mae_out_px']:8.1f}"
               f"{r['mae_ratio']:7.1f}{r['acc_in']:8.1f}{r['acc_out']:8.1f}{r['n_in']:7d}{r['n_out']:7d}  "

@@ -10,9 +10,9 @@ The file holds one row per (camera, frame, person, condition) that the condition
   always describe that camera's view of the scene.
 - person: "person<p>", the person whose tracking the condition makes hard in that frame.
 - condition: a name of `stnet.sim.conditions.CONDITIONS`; modality: "vision" or "audio".
-- phase: "on" while the condition holds; "after" for the frames within RECOVERY_S seconds after an
-  occlusion or an exit from the view ends (the person is back but a tracker must find them again;
-  frames where the person is hidden or outside the image carry no ground-truth position to score).
+- phase: "on" while the condition holds; "after" (vision conditions only) for the frames within
+  `conditions.RECOVERY_S` seconds after an "on" run ends, when a tracker must find the person again
+  (frames where a person is hidden or outside the image carry no ground-truth position to score).
 
 Rows are sorted by (camera, frame, person, condition). A sequence without conditions has the header only.
 """
