@@ -25,6 +25,7 @@ depth plane), a local lattice search of the pooled GCF, coarse then fine, inside
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -69,45 +70,77 @@ def pooled_gcc(gcc: Any, frames: Any = None, weights: Any = None) -> torch.Tenso
     return (g[idx] * w[:, None, None]).sum(0, keepdim=True) / w.sum()
 
 
-def gcf_at_points(gcc: torch.Tensor, points: torch.Tensor, setup: AcousticSetup) -> torch.Tensor:
-    """Fractional (cubic) GCF of pooled GCC (1, P, width) at world points (..., 3) -> (...)."""
-    lags = tdoa(points, setup.mic_positions, setup.pairs, setup.c) * setup.lag_rate + (gcc.shape[-1] - 1) / 2
-    return gcf_fractional(gcc, lags)[0]
+class PooledGCF:
+    """The GCF of one pooled GCC frame (1, P, width) (`pooled_gcc`) at any world points.
+
+    `__call__` reads each pair's GCC resampled `upsample` times finer (Catmull-Rom, once per frame) at the
+    nearest lag: one look-up per point and pair, lag error at most 1 / (2 upsample) sample (1.3 mm of
+    path difference at 16 kHz and the default 8), for searches over many points. `exact` reads the GCC
+    itself at the exact delays (`avgeom.gcf_fractional`, Catmull-Rom, differentiable).
+    """
+
+    def __init__(self, gcc: torch.Tensor, setup: AcousticSetup, upsample: int = 8) -> None:
+        setup.check_gcc(gcc)
+        if gcc.shape[0] != 1:
+            raise ValueError(f"gcc: expected one pooled frame (1, P, width), got {tuple(gcc.shape)}; see pooled_gcc")
+        self.gcc, self.setup, self.upsample = gcc.to(torch.float64), setup, upsample
+        width = gcc.shape[-1]
+        self.table = self.gcc[0] @ _resampler(width, upsample)  # (P, L)
+        self._offset = torch.arange(gcc.shape[1]) * self.table.shape[1]
+
+    def lags(self, points: torch.Tensor) -> torch.Tensor:
+        """GCC lag-axis positions (..., P), fractional samples, of world points (..., 3)."""
+        s = self.setup
+        return tdoa(points, s.mic_positions, s.pairs, s.c) * s.lag_rate + (self.gcc.shape[-1] - 1) / 2
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """GCF (...) at world points (..., 3), from the resampled table."""
+        idx = (self.lags(points) * self.upsample).round().clamp(0, self.table.shape[1] - 1).to(torch.int64)
+        return self.table.reshape(-1)[idx + self._offset].mean(-1)
+
+    def exact(self, points: torch.Tensor) -> torch.Tensor:
+        """GCF (...) at world points (..., 3) at their exact delays (cubic interpolation of the GCC)."""
+        return gcf_fractional(self.gcc, self.lags(points))[0]
 
 
-def ray_depth_range(camera: Camera, uv: Any, box: Box3) -> tuple[float, float] | None:
-    """Camera-frame depths (near, far) m where the ray through pixel `uv` (2,) is inside `box`, or None
-    when it misses it (or the lens cannot image `uv`)."""
-    centre, direction = _ray(camera, uv)
+def ray_depth_range(camera: Camera, uv: Any, box: Box3, offset: Any = None) -> tuple[float, float] | None:
+    """Camera-frame depths (near, far) m where the ray through pixel `uv` (2,), shifted by the world
+    `offset` (3,) m (see `ray_depth`), is inside `box`; None when it misses it (or the lens cannot
+    image `uv`)."""
+    origin, direction = _ray(camera, uv, offset)
     if not bool(torch.isfinite(direction).all()):
         return None
     lo, hi = (torch.as_tensor(b, dtype=torch.float64).reshape(3) for b in box)
     near, far = 1e-6, float("inf")
-    for a in range(3):  # slab method: X(d) = centre + d direction
+    for a in range(3):  # slab method: X(d) = origin + d direction
         if abs(float(direction[a])) < 1e-12:
-            if not lo[a] < centre[a] < hi[a]:
+            if not lo[a] < origin[a] < hi[a]:
                 return None
             continue
-        d0, d1 = sorted(((float(lo[a]) - float(centre[a])) / float(direction[a]),
-                         (float(hi[a]) - float(centre[a])) / float(direction[a])))
+        d0, d1 = sorted(((float(lo[a]) - float(origin[a])) / float(direction[a]),
+                         (float(hi[a]) - float(origin[a])) / float(direction[a])))
         near, far = max(near, d0), min(far, d1)
     return (near, far) if far > near else None
 
 
-def ray_depth(gcc: torch.Tensor, camera: Camera, uv: Any, setup: AcousticSetup, box: Box3,
+def ray_depth(field: PooledGCF, camera: Camera, uv: Any, box: Box3, offset: Any = None,
               step: float = RAY_STEP, refine_step: float = REFINE_STEP) -> RayDepth:
-    """The depth along the camera ray through pixel `uv` (2,) where the pooled GCC (1, P, width) (see
-    `pooled_gcc`) has its highest GCF, searched every `step` m of depth inside `box`, then refined."""
+    """The depth along the camera ray through pixel `uv` (2,) where the pooled GCF `field` is highest,
+    searched every `step` m of depth inside `box`, then refined on `refine_step` with the exact GCF.
+
+    `offset` (3,) world metres, default none: the sound comes from that far off the tracked point (a
+    tracked face-box centre is about 7 cm above the mouth), so the candidates are backproject(uv, d) +
+    offset, and `RayDepth.point` is the source (the mouth), `depth` the tracked point's depth."""
     if not (0 < refine_step <= step):
         raise ValueError(f"step, refine_step: expected 0 < refine_step <= step metres, got {step}, {refine_step}")
-    span = ray_depth_range(camera, uv, box)
+    span = ray_depth_range(camera, uv, box, offset)
     if span is None:
         return _no_depth()
     near, far = span
     n = max(2, int((far - near) / step) + 1)
     depths = near + (far - near) * torch.arange(n, dtype=torch.float64) / (n - 1)
-    centre, direction = _ray(camera, uv)
-    values = gcf_at_points(gcc, centre + depths[:, None] * direction, setup)
+    centre, direction = _ray(camera, uv, offset)
+    values = field(centre + depths[:, None] * direction)
     best = int(values.argmax())
     median = values.median()
     spread = 1.4826 * (values - median).abs().median()
@@ -116,7 +149,7 @@ def ray_depth(gcc: torch.Tensor, camera: Camera, uv: Any, setup: AcousticSetup, 
     m = max(1, round(h / refine_step))
     fine = depths[best] + h * torch.arange(-m, m + 1, dtype=torch.float64) / m
     fine = fine[(fine >= near) & (fine <= far)]
-    fine_values = gcf_at_points(gcc, centre + fine[:, None] * direction, setup)
+    fine_values = field.exact(centre + fine[:, None] * direction)
     depth, value = _parabola_peak(fine, fine_values)
     return RayDepth(depth, centre + depth * direction, value, confidence)
 
@@ -124,37 +157,52 @@ def ray_depth(gcc: torch.Tensor, camera: Camera, uv: Any, setup: AcousticSetup, 
 class DepthTrack:
     """One speaker's 3D track on one camera from its image positions and the audio.
 
-    `update(gcc, uv, t)` with the pooled GCC (1, P, width) of the frame's audio window, the image position
-    (2,) px and the frame time t s: the ray depth (`ray_depth`), trusted when its confidence reaches
-    ``noise.min_confidence``; the Kalman filter takes the ray (across it: the pixel) and, if trusted, the
-    depth (along it). Returns the filtered world point (3,) m and the `RayDepth` of the frame.
+    `update(gcc, uv, t)` with the pooled GCC (1, P, width) of the frame's audio window, the tracked image
+    position (2,) px and the frame time t s. The ray search (`ray_depth`) is trusted when its confidence
+    reaches ``noise.min_confidence``; then the GCF peak next to the ray (`refine_peak`, within 8 cm) is
+    the audio's 3D measurement. The Kalman filter (`stnet.kalman`) takes the ray across its direction
+    always and the audio point when trusted. `offset` (3,) m: the sound source relative to the tracked
+    point (see `ray_depth`). Returns the filtered source position (3,) m, the frame's `RayDepth` and
+    whether the audio was trusted.
     """
 
-    def __init__(self, camera: Camera, setup: AcousticSetup, box: Box3, noise: KalmanNoise = TRAINED,
-                 step: float = RAY_STEP) -> None:
-        self.camera, self.setup, self.box, self.step = camera, setup, box, step
+    def __init__(self, camera: Camera, setup: AcousticSetup, box: Box3, offset: Any = None,
+                 noise: KalmanNoise = TRAINED, step: float = RAY_STEP) -> None:
+        self.camera, self.setup, self.box, self.offset, self.step = camera, setup, box, offset, step
         self.filter = ConstantVelocityKalman(noise)
         self.focal_px = float(camera.K[1, 1])
         self.time: float | None = None
+        self.heard = False  # whether any audio was trusted yet
 
-    def update(self, gcc: torch.Tensor, uv: Any, t: float) -> tuple[np.ndarray, RayDepth]:
+    def update(self, gcc: torch.Tensor, uv: Any, t: float) -> tuple[np.ndarray, RayDepth, bool]:
         kf, noise = self.filter, self.filter.noise
         if self.time is not None:
             kf.predict(max(0.0, t - self.time))
         self.time = t
-        found = ray_depth(gcc, self.camera, uv, self.setup, self.box, self.step)
-        centre, direction = (v.numpy() for v in _ray(self.camera, uv))
-        trusted = found.confidence >= noise.min_confidence and np.isfinite(found.depth)
-        if kf.x is None:
-            depth = found.depth if np.isfinite(found.depth) else self._box_depth()
-            _, H, R = ray_measurement(centre, direction, depth, self.focal_px, noise, with_depth=True)
-            if not trusted:  # no depth to trust yet: start on the ray, 1 m either way along it
-                R[2, 2] = max(R[2, 2], 1.0)
-            kf.start(centre + depth * direction, H.T @ R @ H)  # H's rows are orthonormal
-            return kf.position, found
-        depth = found.depth if trusted else max(float(self.camera.depth(torch.from_numpy(kf.position))), 0.1)
-        kf.update(*ray_measurement(centre, direction, depth, self.focal_px, noise, with_depth=trusted))
-        return kf.position, found
+        field = PooledGCF(gcc, self.setup)
+        found = ray_depth(field, self.camera, uv, self.box, self.offset, self.step)
+        trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
+        audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
+        origin, direction = (v.numpy() for v in _ray(self.camera, uv, self.offset))
+        if not self.heard:  # no trusted audio yet: (re)start on the ray, at the audio's best guess if any
+            if audio is not None:
+                kf.start(audio, np.eye(3) * noise.sigma_audio**2)
+                self.heard = True
+            else:
+                depth = found.depth if found.confidence > 0 else self._box_depth()
+                _, H, R = ray_measurement(origin, direction, depth, self.focal_px, noise.sigma_px)
+                along = direction / np.linalg.norm(direction)
+                kf.start(origin + depth * direction, H.T @ R @ H + np.outer(along, along))  # 1 m along the ray
+            return kf.position, found, trusted
+        kf.update(*ray_measurement(origin, direction, self._predicted_depth(origin), self.focal_px, noise.sigma_px))
+        if audio is not None:
+            kf.update(audio, np.eye(3), np.eye(3) * noise.sigma_audio**2)
+        return kf.position, found, trusted
+
+    def _predicted_depth(self, origin: np.ndarray) -> float:
+        """Camera depth of the filter's point, taken back to the tracked point (minus the offset)."""
+        shift = origin - self.camera.center.numpy()
+        return max(float(self.camera.depth(torch.from_numpy(self.filter.position - shift))), 0.1)
 
     def _box_depth(self) -> float:
         """Camera depth of the source box's centre (where a ray that misses the box starts)."""
@@ -162,12 +210,12 @@ class DepthTrack:
         return max(float(self.camera.depth((lo + hi) / 2)), 0.1)
 
 
-def refine_peak(gcc: torch.Tensor, start: Any, setup: AcousticSetup, box: Box3,
-                radius: float = 0.15, steps: tuple[float, ...] = (0.025, 0.005)) -> tuple[torch.Tensor, float]:
-    """The point (3,) near world `start` (3,) m with the highest pooled GCF (1, P, width), and its value.
+def refine_peak(field: PooledGCF, start: Any, box: Box3, radius: float = 0.08,
+                steps: tuple[float, ...] = (0.02, 0.005, 0.0015)) -> tuple[torch.Tensor, float]:
+    """The point (3,) near world `start` (3,) m where the pooled GCF `field` is highest, and its value.
 
     A cubic lattice of spacing steps[0] within `radius` m of the start, then lattices of each finer step
-    spanning two of the previous step around the best point so far, all clipped to `box`."""
+    spanning one previous step on either side of the best point so far, all clipped to `box`."""
     lo, hi = (torch.as_tensor(b, dtype=torch.float64).reshape(3) for b in box)
     best = torch.as_tensor(start, dtype=torch.float64).reshape(3).clamp(lo, hi)
     half = radius
@@ -180,19 +228,32 @@ def refine_peak(gcc: torch.Tensor, start: Any, setup: AcousticSetup, box: Box3,
         points = points[((points > lo) & (points < hi)).all(-1)]
         if points.numel() == 0:
             break
-        values = gcf_at_points(gcc, points, setup)
+        values = field(points)
         i = int(values.argmax())
         if float(values[i]) > value:
             best, value = points[i], float(values[i])
-        half = 2 * s
+        half = s
     return best, value
 
 
-def _ray(camera: Camera, uv: Any) -> tuple[torch.Tensor, torch.Tensor]:
-    """Optical centre (3,) and the world displacement (3,) per metre of depth along the ray through uv."""
+@functools.lru_cache(maxsize=8)
+def _resampler(width: int, upsample: int) -> torch.Tensor:
+    """(width, L) matrix taking a GCC row to its values every 1 / upsample lag (L = (width - 1) upsample
+    + 1) with the Catmull-Rom kernel of `avgeom.gcf_fractional`: row i is lag i's basis function."""
+    positions = torch.arange((width - 1) * upsample + 1, dtype=torch.float64) / upsample
+    basis = torch.eye(width, dtype=torch.float64)[:, None, :]  # each lag alone, as a frame of one pair
+    return gcf_fractional(basis, positions[:, None])
+
+
+def _ray(camera: Camera, uv: Any, offset: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ray through pixel uv as origin (3,) (the optical centre + `offset`) and world displacement (3,)
+    per metre of camera depth: point(d) = origin + d direction."""
     uv_t = torch.as_tensor(uv, dtype=torch.float64).reshape(2)
     centre = camera.center.to(torch.float64)
-    return centre, camera.backproject(uv_t, torch.tensor(1.0, dtype=torch.float64)) - centre
+    direction = camera.backproject(uv_t, torch.tensor(1.0, dtype=torch.float64)) - centre
+    if offset is not None:
+        centre = centre + torch.as_tensor(offset, dtype=torch.float64).reshape(3)
+    return centre, direction
 
 
 def _parabola_peak(x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:

@@ -6,11 +6,11 @@ acceleration model), so over dt seconds
 
     F = [[I, dt I], [0, I]],   Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]].
 
-A camera observation is a point on the ray through the tracked pixel: across the ray it is as good as
-the pixel (sigma_px pixels, times depth / focal length in metres); along the ray as good as the audio
-depth (sigma_depth metres of depth, times the ray's length per metre of depth). Without a trusted depth
-(a silent speaker) only the two across-ray components are measured, and the filter keeps its predicted
-depth: the fallback to the smoothed track.
+Two measurements feed it. The camera's: the tracked point lies on the ray through the tracked pixel,
+measured by its two components across the ray, each as good as the pixel (sigma_px pixels, times depth
+/ focal length in metres). The audio's, when the speaker is heard: the GCF peak next to the ray, a 3D
+point of isotropic error sigma_audio metres. Without it (a silent speaker) the filter keeps its
+predicted position along the ray: the fallback to the smoothed track.
 
 The default noise levels are `TRAINED`, tuned on the training split (see docs/tracker.md).
 """
@@ -27,19 +27,19 @@ class KalmanNoise:
     """Noise levels of the 3D track.
 
     accel: white-acceleration spectral density q, m^2/s^3 (sqrt(q dt) is the velocity change per step).
-    sigma_px: across-ray error of the tracked pixel, pixels. sigma_depth: error of a trusted audio
-    depth, metres (camera-frame z). min_confidence: audio depths below this `RayDepth.confidence` are not
+    sigma_px: error of the tracked pixel across the ray, pixels. sigma_audio: error of a trusted audio
+    peak, metres (each axis). min_confidence: audio peaks below this `RayDepth.confidence` are not
     trusted (the speaker is taken as silent). init_speed: standard deviation of the initial velocity, m/s.
     """
 
     accel: float = 0.5
     sigma_px: float = 4.0
-    sigma_depth: float = 0.1
-    min_confidence: float = 6.0
+    sigma_audio: float = 0.03
+    min_confidence: float = 8.0
     init_speed: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("accel", "sigma_px", "sigma_depth", "init_speed"):
+        for name in ("accel", "sigma_px", "sigma_audio", "init_speed"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
         if not self.min_confidence >= 0:
@@ -104,21 +104,14 @@ def transition(dt: float, accel: float) -> tuple[np.ndarray, np.ndarray]:
     return F, Q
 
 
-def ray_measurement(centre: np.ndarray, direction: np.ndarray, depth: float, focal_px: float,
-                    noise: KalmanNoise, with_depth: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(z, H, R) of a point seen along the ray centre + d direction (direction: world metres per metre of
-    camera depth) at camera depth `depth` m: two across-ray components of sigma_px depth / focal_px m (they
-    do not depend on the depth itself), and, `with_depth`, the along-ray one of sigma_depth |direction| m."""
-    length = float(np.linalg.norm(direction))
-    along = direction / length
-    across = _orthonormal_complement(along)  # (2, 3)
-    point = centre + depth * direction
-    sigma_across = noise.sigma_px * depth / focal_px  # the pixel error at that depth
-    if not with_depth:
-        return across @ point, across, np.eye(2) * sigma_across**2
-    H = np.vstack([across, along])
-    R = np.diag([sigma_across**2, sigma_across**2, (noise.sigma_depth * length) ** 2])
-    return H @ point, H, R
+def ray_measurement(origin: np.ndarray, direction: np.ndarray, depth: float, focal_px: float,
+                    sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z (2,), H (2, 3), R (2, 2)) of a point seen on the ray origin + d direction (world metres; the
+    direction per metre of camera depth), near camera depth `depth` m: its two components across the ray,
+    each of error sigma_px depth / focal_px metres (z and H do not depend on the depth)."""
+    across = _orthonormal_complement(direction / np.linalg.norm(direction))  # (2, 3)
+    sigma = sigma_px * depth / focal_px  # the pixel error at that depth
+    return across @ origin, across, np.eye(2) * sigma**2
 
 
 def _orthonormal_complement(v: np.ndarray) -> np.ndarray:

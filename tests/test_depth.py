@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from avgeom import AcousticSetup, Framing, room_mask
 from avgeom.roomsim import simulate
-from stnet.depth import DepthTrack, pooled_gcc, ray_depth, ray_depth_range, refine_peak
+from stnet.depth import DepthTrack, PooledGCF, pooled_gcc, ray_depth, ray_depth_range, refine_peak
 from stnet.kalman import ConstantVelocityKalman, KalmanNoise, ray_measurement, transition
 
 SOURCES = 6
@@ -49,13 +49,16 @@ def _window(rig, point: np.ndarray, seed: int, silent: bool = False) -> torch.Te
     return AcousticSetup.from_rig(rig).gcc(framing.frames(torch.from_numpy(x))[-15:]).double()
 
 
+def _field(rig, point: np.ndarray, seed: int, silent: bool = False) -> PooledGCF:
+    return PooledGCF(pooled_gcc(_window(rig, point, seed, silent)), AcousticSetup.from_rig(rig))
+
+
 @pytest.fixture(scope="module")
 def found(rig) -> dict[str, list]:
     """Per camera: (true depth, `RayDepth`) for SOURCES simulated talkers, searched at their true pixels."""
-    setup = AcousticSetup.from_rig(rig)
     out = {}
     for c, (name, camera) in enumerate(rig.cameras.items()):
-        out[name] = [(depth, ray_depth(pooled_gcc(_window(rig, p, 10 * c + k)), camera, uv, setup, rig.source_box))
+        out[name] = [(depth, ray_depth(_field(rig, p, 10 * c + k), camera, uv, rig.source_box))
                      for k, (uv, depth, p) in enumerate(_talkers(rig, camera, SOURCES, seed=c))]
     return out
 
@@ -76,23 +79,41 @@ def test_ray_point_is_on_the_ray_at_its_depth(rig, found):
 
 
 def test_a_talker_is_confident_and_silence_is_not(rig, found):
-    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam1"]
+    camera = rig.cameras["cam1"]
     uv, _, p = _talkers(rig, camera, 1, seed=5)[0]
-    silent = ray_depth(pooled_gcc(_window(rig, p, 3, silent=True)), camera, uv, setup, rig.source_box)
+    silent = ray_depth(_field(rig, p, 3, silent=True), camera, uv, rig.source_box)
     talking = [r.confidence for rows in found.values() for _, r in rows]
     assert silent.confidence < KalmanNoise().min_confidence < np.median(talking)
 
 
 def test_refinement_beats_the_search_grid(rig):
     """The refined depth is closer than the nearest 2 cm grid depth would be for most talkers."""
-    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam2"]
-    talkers = _talkers(rig, camera, 4, seed=11)
+    camera = rig.cameras["cam2"]
     coarse, fine = [], []
-    for k, (uv, depth, p) in enumerate(talkers):
-        g = pooled_gcc(_window(rig, p, 40 + k))
-        fine.append(abs(ray_depth(g, camera, uv, setup, rig.source_box).depth - depth))
-        coarse.append(abs(ray_depth(g, camera, uv, setup, rig.source_box, step=0.1, refine_step=0.1).depth - depth))
+    for k, (uv, depth, p) in enumerate(_talkers(rig, camera, 4, seed=11)):
+        field = _field(rig, p, 40 + k)
+        fine.append(abs(ray_depth(field, camera, uv, rig.source_box).depth - depth))
+        coarse.append(abs(ray_depth(field, camera, uv, rig.source_box, step=0.1, refine_step=0.1).depth - depth))
     assert np.median(fine) < np.median(coarse)
+
+
+def test_an_offset_source_is_found_off_the_ray(rig):
+    """A talker 7 cm below the tracked point: the search over backproject(uv, d) + offset finds it."""
+    camera, offset = rig.cameras["cam3"], np.array([0.0, 0.0, -0.07])
+    for k, (_, _, p) in enumerate(_talkers(rig, camera, 3, seed=13)):
+        uv = camera.project(p - offset)
+        r = ray_depth(_field(rig, p, 50 + k), camera, uv, rig.source_box, offset)
+        assert np.linalg.norm(r.point.numpy() - p) < 0.02
+
+
+def test_table_and_exact_gcf_agree(rig):
+    camera = rig.cameras["cam1"]
+    p = _talkers(rig, camera, 1, seed=17)[0][2]
+    field = _field(rig, p, 70)
+    jitter = torch.randn(200, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    points = torch.as_tensor(p) + 0.05 * jitter
+    assert torch.allclose(field(points), field.exact(points), atol=0.01)
+    assert float(field.exact(torch.as_tensor(p))) > float(field.exact(points).median())
 
 
 def test_depth_range_ends_on_the_box(rig):
@@ -117,11 +138,15 @@ def test_pooled_gcc_is_the_weighted_mean():
 
 
 def test_refine_peak_finds_the_talker_in_3d(rig):
-    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam3"]
+    camera = rig.cameras["cam3"]
     for k, (_, _, p) in enumerate(_talkers(rig, camera, 3, seed=21)):
-        start = p + np.array([0.08, -0.06, 0.05])
-        point, _ = refine_peak(pooled_gcc(_window(rig, p, 60 + k)), start, setup, rig.source_box)
-        assert np.linalg.norm(point.numpy() - p) < 0.05
+        start = p + np.array([0.04, -0.03, 0.03])  # 5.8 cm off, as a tracked face centre is from the mouth
+        field = _field(rig, p, 60 + k)
+        point, value = refine_peak(field, start, rig.source_box)
+        assert value == pytest.approx(float(field(point)))
+        assert value >= float(field(torch.as_tensor(p))) - 1e-3  # at least as high as at the talker
+        # the two arrays resolve range worse than direction: the peak may slide a few cm along a ridge
+        assert np.linalg.norm(point.numpy() - p) < 0.15
 
 
 def test_depth_track_follows_the_audio_and_holds_through_silence(rig):
@@ -129,12 +154,15 @@ def test_depth_track_follows_the_audio_and_holds_through_silence(rig):
     uv, _, p = _talkers(rig, camera, 1, seed=31)[0]
     track = DepthTrack(camera, setup, rig.source_box)
     talking, silent = pooled_gcc(_window(rig, p, 1)), pooled_gcc(_window(rig, p, 2, silent=True))
-    for k in range(5):
-        xyz, _ = track.update(talking, uv, 0.04 * k)
+    xyz, _, trusted = track.update(silent, uv, 0.0)
+    assert not trusted and np.linalg.norm(xyz - p) > 0.1  # silent from the start: no depth yet
+    for k in range(1, 6):
+        xyz, _, trusted = track.update(talking, uv, 0.04 * k)
+        assert trusted
     assert np.linalg.norm(xyz - p) < 0.03
-    for k in range(5, 15):
-        xyz, r = track.update(silent, uv, 0.04 * k)
-        assert r.confidence < track.filter.noise.min_confidence
+    for k in range(6, 16):
+        xyz, r, trusted = track.update(silent, uv, 0.04 * k)
+        assert not trusted and r.confidence < track.filter.noise.min_confidence
     assert np.linalg.norm(xyz - p) < 0.05  # the silent frames keep the smoothed depth
 
 
@@ -207,10 +235,8 @@ def test_ray_measurement_axes(rig):
     camera = rig.cameras["cam1"]
     centre = camera.center.numpy()
     direction = camera.backproject(np.array([100.0, 80.0]), np.float64(1.0)) - centre
-    noise = KalmanNoise(sigma_px=2.0, sigma_depth=0.1)
-    z, H, R = ray_measurement(centre, direction, 3.0, 400.0, noise, with_depth=True)
-    assert np.allclose(H @ H.T, np.eye(3))
-    assert np.allclose(H[2], direction / np.linalg.norm(direction))
-    assert np.allclose(np.diag(R), [(2 * 3 / 400) ** 2] * 2 + [(0.1 * np.linalg.norm(direction)) ** 2])
-    z2, H2, _ = ray_measurement(centre, direction, 1.0, 400.0, noise, with_depth=False)
-    assert H2.shape == (2, 3) and np.allclose(z2, z[:2])  # across the ray: the same at every depth
+    z, H, R = ray_measurement(centre, direction, 3.0, 400.0, sigma_px=2.0)
+    assert H.shape == (2, 3) and np.allclose(H @ H.T, np.eye(2)) and np.allclose(H @ direction, 0)
+    assert np.allclose(R, np.eye(2) * (2 * 3 / 400) ** 2)
+    for depth in (1.0, 4.0):  # every point of the ray measures the same
+        assert np.allclose(H @ (centre + depth * direction), z)
