@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor
+from ._convert import as_tensor, returns_input_kind
 from .gcc import gcc_phat
 from .grids import room_mask
 from .mics import checked_pairs
@@ -64,8 +64,9 @@ class AcousticSetup:
         """Lags per GCC row."""
         return 2 * self.max_lag * self.upsample + 1
 
+    @returns_input_kind
     def gcc(self, frames: Any) -> torch.Tensor:
-        """GCC-PHAT of windowed frames (T, M, N) for this setup: (T, P, width)."""
+        """GCC-PHAT of windowed frames (T, M, N) for this setup: (T, P, width), in the frames' dtype."""
         x = as_tensor(frames, "frames")
         if x.ndim != 3 or x.shape[1] != self.mic_positions.shape[0]:
             raise ValueError(f"frames: expected shape (T, {self.mic_positions.shape[0]}, N) (one channel per "
@@ -78,20 +79,29 @@ class AcousticSetup:
             raise ValueError(f"gcc: expected shape (T, {self.pairs.shape[0]}, {self.width}) for this setup "
                              f"(max_lag {self.max_lag}, upsample {self.upsample}), got {tuple(gcc.shape)}")
 
-    def lag_index(self, points: torch.Tensor, flat: bool = False) -> torch.Tensor:
-        """GCC lag-axis indices (..., P) int64 of world points (..., 3) at this setup's lag rate; with
-        `flat`, positions in one GCC frame flattened to (P width,): index + p width for pair p."""
-        points = _finite_or_centre(points, self.mic_positions)
-        offset = torch.full((self.pairs.shape[0],), float(self.max_lag * self.upsample), dtype=torch.float64)
+    @returns_input_kind
+    def lag_index(self, points: Any, flat: bool = False) -> torch.Tensor:
+        """GCC lag-axis indices (..., P) int64 of world points (..., 3) at this setup's lag rate, on the
+        points' device; with `flat`, positions in one GCC frame flattened to (P width,): index + p width for
+        pair p. Non-finite points get the array centre's indices (`mask` excludes them)."""
+        p = as_tensor(points, "points", torch.float64)
+        mics = self._mics_on(p.device)
+        p = _finite_or_centre(p, mics)
+        offset = torch.full((self.pairs.shape[0],), float(self.max_lag * self.upsample), dtype=torch.float64,
+                            device=p.device)
         if flat:
-            offset += torch.arange(self.pairs.shape[0]) * self.width
-        return rounded_path_differences(points.to(torch.float64), self.mic_positions, self.pairs,
-                                        self.lag_rate / self.c, offset)
+            offset += torch.arange(self.pairs.shape[0], device=p.device) * self.width
+        return rounded_path_differences(p, mics, self.pairs, self.lag_rate / self.c, offset)
 
-    def mask(self, points: torch.Tensor) -> torch.Tensor:
+    def _mics_on(self, device: torch.device) -> torch.Tensor:
+        return self.mic_positions if self.mic_positions.device == device else self.mic_positions.to(device)
+
+    @returns_input_kind
+    def mask(self, points: Any) -> torch.Tensor:
         """True for points (..., 3) that are finite and inside the source box (if the setup has one). Points
         a camera cannot image (NaN from `Camera.depth_planes`, e.g. off-image corners of a search crop at
         the image border) are masked: their GCF is 0, like points outside the source box."""
+        points = as_tensor(points, "points")
         finite = torch.isfinite(points).all(dim=-1)
         # NaN fails room_mask too
         return finite if self.source_box is None else finite & room_mask(points, self.source_box)

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from kornia.geometry.calibration import distort_points
 
-from ._convert import as_tensor, returns_input_kind
+from ._convert import as_tensor, device_of, returns_input_kind
 
 UNDISTORT_MAX_STEPS = 12
 """Most Newton steps of the undistortion; it stops earlier once no step exceeds the tolerance."""
@@ -130,7 +130,7 @@ class Camera:
     def depth(self, points: Any) -> torch.Tensor:
         """Camera-frame z of world points: (..., 3) -> (...), metres."""
         X = _points(points, "points", 3)
-        E = self.extrinsic.to(X.dtype)
+        E = self.extrinsic.to(X)
         return X @ E[2, :3] + E[2, 3]
 
     @returns_input_kind
@@ -141,14 +141,14 @@ class Camera:
         (outside the field of view where the distortion model folds back).
         """
         X = _points(points, "points", 3)
-        K, dist, E = (p.to(X.dtype) for p in (self.K, self.dist, self.extrinsic))
+        K, dist, E = (p.to(X) for p in (self.K, self.dist, self.extrinsic))
         Xc = X @ E[:, :3].T + E[:, 3]
         z = Xc[..., 2:]
         in_front = z > 0
         x = Xc[..., :2] / torch.where(in_front, z, torch.ones_like(z))
         inside = in_front & (x.square().sum(-1, keepdim=True) < self.valid_radius**2)
         x = torch.where(inside, x, torch.zeros_like(x))
-        xd = distort_points(x.reshape(-1, 2), _EYE.to(X.dtype), dist).reshape(x.shape)
+        xd = distort_points(x.reshape(-1, 2), _EYE.to(X), dist).reshape(x.shape)
         uv = xd @ K[:2, :2].T + K[:2, 2]
         return torch.where(inside, uv, torch.full_like(uv, math.nan))
 
@@ -160,8 +160,8 @@ class Camera:
         lens cannot image (outside the distortion's one-to-one region, never inside a real calibrated
         image) give NaN.
         """
-        uv = _points(uv, "uv", 2)
-        d = as_tensor(depth, "depth", uv.dtype)
+        uv = _points(uv, "uv", 2, device_of(uv, depth))
+        d = as_tensor(depth, "depth", uv.dtype, uv.device)
         try:
             shape = torch.broadcast_shapes(uv.shape[:-1], d.shape)
         except RuntimeError:
@@ -171,7 +171,7 @@ class Camera:
             uv = uv.expand(*shape, 2)
         _require_positive_depth(d)
         rays = self._rays(uv)
-        M_inv, b = self._camera_to_world(uv.dtype)
+        M_inv, b = self._camera_to_world(uv)
         return (d[..., None] * rays) @ M_inv.T + b
 
     @returns_input_kind
@@ -180,12 +180,12 @@ class Camera:
 
         The rays are undistorted once; each depth plane then costs one multiply-add per point.
         """
-        uv = _points(uv, "uv", 2)
-        d = as_tensor(depths, "depths", uv.dtype)
+        uv = _points(uv, "uv", 2, device_of(uv, depths))
+        d = as_tensor(depths, "depths", uv.dtype, uv.device)
         if d.ndim != 1:
             raise ValueError(f"depths: expected a 1-D list of depths, got shape {tuple(d.shape)}")
         _require_positive_depth(d)
-        M_inv, b = self._camera_to_world(uv.dtype)
+        M_inv, b = self._camera_to_world(uv)
         directions = self._rays(uv) @ M_inv.T
         return torch.addcmul(b, d.reshape((-1,) + (1,) * directions.ndim), directions)
 
@@ -200,7 +200,7 @@ class Camera:
     # --- internals ----------------------------------------------------------------------------------
     def _rays(self, uv: torch.Tensor) -> torch.Tensor:
         """Pixels (..., 2) -> camera-frame rays (x, y, 1) (..., 3) with undistorted x, y."""
-        K, dist = self.K.to(uv.dtype), self.dist.to(uv.dtype)
+        K, dist = self.K.to(uv), self.dist.to(uv)
         y = (uv[..., 1] - K[1, 2]) / K[1, 1]
         x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
         xu = undistort_normalized(torch.stack([x, y], dim=-1), dist)
@@ -208,9 +208,9 @@ class Camera:
         valid = torch.isfinite(xu).all(-1, keepdim=True) & (xu.square().sum(-1, keepdim=True) < self.valid_radius**2)
         return torch.where(valid, rays, torch.full_like(rays, math.nan))
 
-    def _camera_to_world(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-        """(M^-1, -M^-1 t): X_world = M^-1 X_cam - M^-1 t."""
-        E = self.extrinsic.to(dtype)
+    def _camera_to_world(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(M^-1, -M^-1 t) in the dtype and on the device of `like`: X_world = M^-1 X_cam - M^-1 t."""
+        E = self.extrinsic.to(like)
         M_inv = torch.linalg.inv(E[:, :3])
         return M_inv, -(M_inv @ E[:, 3])
 
@@ -279,8 +279,8 @@ def _padded_distortion(dist: Any) -> torch.Tensor:
     return torch.cat([d, d.new_zeros(5 - d.numel())]) if d.numel() == 4 else d
 
 
-def _points(x: Any, name: str, n: int) -> torch.Tensor:
-    t = as_tensor(x, name)
+def _points(x: Any, name: str, n: int, device: torch.device | None = None) -> torch.Tensor:
+    t = as_tensor(x, name, device=device)
     if t.ndim == 0 or t.shape[-1] != n:
         raise ValueError(f"{name}: expected shape (..., {n}), got {tuple(t.shape)}")
     if not torch.isfinite(t).all():

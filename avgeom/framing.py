@@ -47,9 +47,9 @@ class Framing:
         fs, length_s, hop_s = check_rate(fs, "fs"), check_rate(length_s, "length_s"), check_rate(hop_s, "hop_s")
         return cls(fs, round(length_s * fs), round(hop_s * fs))
 
-    def window(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    def window(self, dtype: torch.dtype = torch.float32, device: torch.device | None = None) -> torch.Tensor:
         """The symmetric Hamming window, (length,)."""
-        return torch.hamming_window(self.length, periodic=False, dtype=dtype)
+        return torch.hamming_window(self.length, periodic=False, dtype=dtype, device=device)
 
     def count(self, num_samples: int) -> int:
         """Number of whole frames in `num_samples` samples (a partial last frame is dropped)."""

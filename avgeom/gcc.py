@@ -54,6 +54,7 @@ def gcc_phat(frames: Any, pairs: Any = None, max_lag: int | None = None, upsampl
         raise ValueError(f"{exc}; frames have {n_mics} channels on axis -2") from None
     if x.numel() == 0:
         return x.new_zeros((*x.shape[:-2], i.numel(), 2 * int(max_lag) * int(upsample) + 1))
+    i, j = i.to(x.device), j.to(x.device)
     spectrum = torch.fft.rfft(x, n=2 * n).sgn()  # PHAT per channel; sgn(0) = 0
     cross = spectrum.index_select(-2, i) * spectrum.conj().resolve_conj().index_select(-2, j)
     if upsample > 1:

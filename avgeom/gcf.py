@@ -22,7 +22,7 @@ from typing import Any
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor, returns_input_kind
+from ._convert import as_tensor, device_of, returns_input_kind
 from .tdoa import SPEED_OF_SOUND, LagTable, tdoa
 
 _CHUNK = 4096
@@ -54,7 +54,7 @@ class GCFOperator:
         self.shape = tuple(idx.shape[:-1])
         self.pairs, self.width = idx.shape[-1], width
         self.mask = None if mask is None else _checked_mask(mask, self.shape)
-        flat = idx.reshape(-1, self.pairs) + torch.arange(self.pairs) * width
+        flat = idx.reshape(-1, self.pairs) + torch.arange(self.pairs, device=idx.device) * width
         if encoding not in ("auto", "rows", "diff"):
             raise ValueError(f"encoding: expected 'auto', 'rows' or 'diff', got {encoding!r}")
         self.axis = None if encoding == "rows" else _diff_axis(idx, self.mask, force=encoding == "diff")
@@ -63,25 +63,38 @@ class GCFOperator:
             self.matrix = _rows_matrix(flat, self.pairs * width, keep)
         else:
             self.matrix = _diff_matrix(idx, flat, self.axis, self.pairs * width)
+        self._moved: dict[str, tuple[torch.Tensor, torch.Tensor | None]] = {}
 
     @property
     def nnz(self) -> int:
         """Look-ups per GCC frame."""
         return self.matrix.values().numel()
 
+    def _tables_on(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The look-up matrix and mask on `device`, moved there once and kept."""
+        if self.matrix.device != device:
+            key = str(device)
+            if key not in self._moved:
+                self._moved[key] = (self.matrix.to(device), None if self.mask is None else self.mask.to(device))
+            return self._moved[key]
+        return self.matrix, self.mask
+
+    @returns_input_kind
     def __call__(self, gcc: Any, dtype: torch.dtype | None = None) -> torch.Tensor:
-        """GCF (T, ...) of GCC frames (T, P, width), in `dtype` (default the GCC's; sums run in float64)."""
+        """GCF (T, ...) of GCC frames (T, P, width), in `dtype` (default the GCC's; sums run in float64), on
+        the GCC's device."""
         g = as_tensor(gcc, "gcc")
         if g.ndim != 3 or g.shape[1:] != (self.pairs, self.width):
             raise ValueError(f"gcc: expected shape (T, {self.pairs}, {self.width}), got {tuple(g.shape)}")
-        out = self.matrix @ gcc_columns(g)  # (Q, T)
+        matrix, mask = self._tables_on(g.device)
+        out = matrix @ gcc_columns(g)  # (Q, T)
         if self.axis is not None:
             n = len(self.shape)
             lines = out.reshape(*_moved(self.shape, self.axis), -1).cumsum(n - 1)
             out = lines.movedim(n - 1, self.axis)
         out = out.reshape(*self.shape, -1).movedim(-1, 0) / self.pairs
-        if self.mask is not None:
-            out = out * self.mask
+        if mask is not None:
+            out = out * mask
         return out.to(dtype or g.dtype)
 
 
@@ -103,7 +116,7 @@ def gcf(gcc: Any, lag_index: Any, paired: bool = False) -> torch.Tensor:
     if idx.ndim < 2 or idx.shape[0] != n_frames or idx.shape[-1] != n_pairs:
         raise ValueError(f"lag_index: expected shape ({n_frames}, ..., {n_pairs}) with paired=True, "
                          f"got {tuple(idx.shape)}")
-    flat = idx + torch.arange(n_pairs) * width
+    flat = idx.to(g.device) + torch.arange(n_pairs, device=g.device) * width
     columns = gcc_columns(g)
     out = [(lookup_matrix(flat[t].reshape(-1, n_pairs), columns.shape[0]) @ columns[:, t]) for t in range(n_frames)]
     return (torch.stack(out) / n_pairs).reshape(idx.shape[:-1]).to(g.dtype)
@@ -128,8 +141,9 @@ def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> torch.Tens
     lags are interpolated with `kernel` "linear" or "cubic" (Catmull-Rom: exact at whole lags, continuous
     first derivative). Positions outside [0, L - 1] read the edge value.
     """
-    g = as_tensor(gcc, "gcc")
-    x = as_tensor(position, "position")
+    device = device_of(gcc, position)
+    g = as_tensor(gcc, "gcc", device=device)
+    x = as_tensor(position, "position", device=device)
     if g.ndim != 3 or x.ndim == 0 or x.shape[-1] != g.shape[1]:
         raise ValueError(
             f"gcc, position: expected (T, P, lags) and (..., P), got {tuple(g.shape)} and {tuple(x.shape)}")
@@ -137,7 +151,7 @@ def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> torch.Tens
     g, x = g.to(dtype), x.to(dtype)
     n_pairs, width = g.shape[1:]
     table = g.reshape(g.shape[0], -1)
-    offset = (torch.arange(n_pairs) * width)[:, None]
+    offset = (torch.arange(n_pairs, device=x.device) * width)[:, None]
     blocks = []
     for block in x.reshape(-1, n_pairs).split(_CHUNK):
         idx, w = _taps(block, width, kernel)
@@ -161,7 +175,7 @@ def gcf_at(
     `lag_rate` is the rate of the GCC's lag axis in Hz: the sample rate times `gcc_phat`'s `upsample`;
     the zero lag is the middle of the L lags. See `gcf_fractional` for `kernel`.
     """
-    g = as_tensor(gcc, "gcc")
+    g = as_tensor(gcc, "gcc", device=device_of(gcc, points, mic_positions))
     if g.ndim != 3 or g.shape[-1] % 2 == 0:
         raise ValueError(f"gcc: expected shape (T, P, 2 max_lag + 1), got {tuple(g.shape)}")
     lag_rate = check_rate(lag_rate, "lag_rate")
@@ -174,10 +188,10 @@ def _taps(x: torch.Tensor, width: int, kernel: str) -> tuple[torch.Tensor, torch
     base = x.detach().floor()
     t = (x - base)[..., None]
     if kernel == "linear":
-        steps = torch.tensor([0, 1])
+        steps = torch.tensor([0, 1], device=x.device)
         w = torch.cat([1 - t, t], dim=-1)
     elif kernel == "cubic":
-        steps = torch.tensor([-1, 0, 1, 2])
+        steps = torch.tensor([-1, 0, 1, 2], device=x.device)
         t2, t3 = t * t, t * t * t
         w = torch.cat([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t, t3 - t2], dim=-1) / 2
     else:
@@ -229,12 +243,14 @@ def _rows_matrix(flat: torch.Tensor, n_cols: int, keep: torch.Tensor | None) -> 
     """CSR matrix with one row of ones per point at its flat pair-lag columns; empty rows where not kept.
     Columns are sorted within a row since pair p owns columns [p width, (p + 1) width)."""
     n_rows, n_pairs = flat.shape
-    counts = torch.full((n_rows,), n_pairs, dtype=torch.int64)
+    counts = torch.full((n_rows,), n_pairs, dtype=torch.int64, device=flat.device)
     if keep is not None:
+        keep = keep.to(flat.device)
         counts = counts * keep
         flat = flat[keep]
-    crow = torch.cat([torch.zeros(1, dtype=torch.int64), counts.cumsum(0)])
-    return _csr(crow, flat.reshape(-1), torch.ones(flat.numel(), dtype=torch.float64), n_rows, n_cols)
+    crow = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    return _csr(crow, flat.reshape(-1), torch.ones(flat.numel(), dtype=torch.float64, device=flat.device), n_rows,
+                n_cols)
 
 
 def _diff_matrix(idx: torch.Tensor, flat: torch.Tensor, axis: int, n_cols: int) -> torch.Tensor:
@@ -254,7 +270,7 @@ def _diff_matrix(idx: torch.Tensor, flat: torch.Tensor, axis: int, n_cols: int) 
     vals = torch.stack([sign, -sign], dim=-1)
     valid = torch.stack([new, old], dim=-1)
     n_rows = math.prod(f.shape[:-1])
-    crow = torch.zeros(n_rows + 1, dtype=torch.int64)
+    crow = torch.zeros(n_rows + 1, dtype=torch.int64, device=f.device)
     crow[1:] = valid.reshape(n_rows, -1).sum(dim=1, dtype=torch.int64).cumsum(0)
     return _csr(crow, cols[valid], vals[valid], n_rows, n_cols)
 

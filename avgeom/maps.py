@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from ._convert import as_tensor
+from ._convert import as_tensor, device_of, returns_input_kind
 from .acoustics import AcousticSetup
 from .gcf import GCFOperator, gcc_columns, lookup_matrix
 from .grids import box_grid
@@ -58,9 +58,9 @@ class Selection:
         if not (self.penalty >= 0 and math.isfinite(self.penalty)):
             raise ValueError(f"penalty: expected a slope >= 0, got {self.penalty!r}")
 
-    def weights(self, m1: int) -> torch.Tensor:
-        """Penalty factors (m1,) for t = 0 (newest) ... m1 - 1; they must stay positive."""
-        w = 1 - self.penalty * torch.arange(m1, dtype=torch.float64)
+    def weights(self, m1: int, device: torch.device | None = None) -> torch.Tensor:
+        """Penalty factors (m1,) float64 for t = 0 (newest) ... m1 - 1; they must stay positive."""
+        w = 1 - self.penalty * torch.arange(m1, dtype=torch.float64, device=device)
         if w[-1] <= 0:
             raise ValueError(f"penalty: slope {self.penalty} makes frame {m1 - 1} weigh {float(w[-1]):g} <= 0")
         return w
@@ -114,15 +114,16 @@ def _result(maps: torch.Tensor, uv: torch.Tensor, t: torch.Tensor, k: torch.Tens
 
 
 class MapGrid:
-    """A pixel grid (ny, nx, 2) of a camera at depths (D,), precomputed: 3D points (D, ny, nx, 3), room
-    mask (D, ny, nx), lag table and its `GCFOperator`. Calling it on GCC frames (T, P, width) gives the
-    maps (T, D, ny, nx), masked points 0."""
+    """A pixel grid (ny, nx, 2) of a camera at depths (D,), precomputed on the grid's device: 3D points
+    (D, ny, nx, 3), source-box mask (D, ny, nx), lag table and its `GCFOperator` (torch tensors). Calling
+    it on GCC frames (T, P, width) gives the maps (T, D, ny, nx), masked points 0, in the GCC's kind."""
 
     def __init__(self, camera: Camera, uv: Any, depths: Any, setup: AcousticSetup) -> None:
-        self.uv = as_tensor(uv, "uv", torch.float64)
+        device = device_of(uv, depths)
+        self.uv = as_tensor(uv, "uv", torch.float64, device)
         if self.uv.ndim != 3 or self.uv.shape[-1] != 2:
             raise ValueError(f"uv: expected a pixel grid (ny, nx, 2), got {tuple(self.uv.shape)}")
-        self.depths = as_tensor(depths, "depths", torch.float64)
+        self.depths = as_tensor(depths, "depths", torch.float64, device)
         self.setup = setup
         self.points = camera.depth_planes(self.uv, self.depths)
         self.mask = setup.mask(self.points)
@@ -132,24 +133,30 @@ class MapGrid:
     def lag_rate(self) -> float:
         return self.setup.lag_rate
 
+    @returns_input_kind
     def __call__(self, gcc: Any) -> torch.Tensor:
-        return self.operator(gcc)
+        """Maps (T, D, ny, nx) of GCC frames (T, P, width), in the GCC's dtype, kind and device."""
+        return self.operator(as_tensor(gcc, "gcc"))
 
 
+@returns_input_kind
 def stgcf(gcc: Any, grid: MapGrid, selection: Selection = STGCF) -> AcousticMaps:
-    """stGCF of the GCC of the last m1 audio frames (m1, P, width), oldest first, over a `MapGrid`."""
+    """stGCF of the GCC of the last m1 audio frames (m1, P, width), oldest first, over a `MapGrid`.
+
+    The `AcousticMaps` hold float64 maps (m2, ny, nx) in the GCC's kind, on its device."""
     g = as_tensor(gcc, "gcc")
     maps = grid.operator(g, torch.float64)  # (m1, D, ny, nx), oldest first
-    w = selection.weights(g.shape[0]).flip(0)
+    w = selection.weights(g.shape[0], g.device).flip(0)
     penalised = maps * w[:, None, None, None]
     t, k, scores = selection.choose(penalised.flatten(-2).amax(-1).flip(0))
     chosen = penalised[g.shape[0] - 1 - t, k]
-    return _result(chosen, grid.uv, t, k, scores, grid.depths, selection.depth_rule)
+    return _result(chosen, grid.uv.to(g.device), t, k, scores, grid.depths, selection.depth_rule)
 
 
 # --- moving boxes: vgGCF --------------------------------------------------------------------------------
 
 
+@returns_input_kind
 def vggcf(
     gcc: Any,
     camera: Camera,
@@ -165,25 +172,27 @@ def vggcf(
     The face box (x, y, w, h) pixels chooses the (t, k) on its grid at `depths`; the maps are then
     evaluated at those (t, k) over the search box's grid (a 120 x 120 box gives (m2, 40, 40)). Without a
     face (`face_box` None) the search box guides itself: stGCF over the search image (the paper's fallback).
+    The `AcousticMaps` hold float64 maps in the kind of the array arguments, on the GCC's device.
     """
-    g = as_tensor(gcc, "gcc")
+    device = device_of(gcc, depths)
+    g = as_tensor(gcc, "gcc", device=device)
     setup.check_gcc(g)
-    d = as_tensor(depths, "depths", torch.float64)
-    search_uv = box_grid(*_box(search_box, "search_box"), step)
-    guide_uv = search_uv if face_box is None else box_grid(*_box(face_box, "face_box"), step)
+    d = as_tensor(depths, "depths", torch.float64, device)
+    search_uv = box_grid(*_box(search_box, "search_box"), step, device=device)
+    guide_uv = search_uv if face_box is None else box_grid(*_box(face_box, "face_box"), step, device=device)
     n_guide = guide_uv.shape[0] * guide_uv.shape[1]
     uv = torch.cat([guide_uv.reshape(-1, 2), search_uv.reshape(-1, 2)])
     points = camera.depth_planes(uv, d)  # (D, guide + search, 3)
     guide, search = points[:, :n_guide], points[:, n_guide:]
     n_frames, n_pairs = g.shape[:2]
     columns = gcc_columns(g)  # (P width, m1), oldest first
-    w = selection.weights(n_frames)  # t = 0 (newest) first
+    w = selection.weights(n_frames, device)  # t = 0 (newest) first
     sums = lookup_matrix(setup.lag_index(guide, flat=True).reshape(-1, n_pairs), columns.shape[0]) @ columns
     guide_maps = sums.T.reshape(n_frames, *guide.shape[:2]).flip(0) * (w / n_pairs)[:, None, None]
     guide_maps = guide_maps * setup.mask(guide)
     t, k, scores = selection.choose(guide_maps.amax(dim=-1))
     # stage 2 at the chosen (t, k): one look-up table per distinct depth, read for all its frames at once
-    maps = torch.empty(len(t), search.shape[1], dtype=torch.float64)
+    maps = torch.empty(len(t), search.shape[1], dtype=torch.float64, device=device)
     depths_used, which = torch.unique(k, return_inverse=True)
     for j, flat in enumerate(setup.lag_index(search[depths_used], flat=True)):
         i = torch.nonzero(which == j)[:, 0]

@@ -10,7 +10,7 @@ from typing import Any
 
 import torch
 
-from ._convert import as_tensor
+from ._convert import as_tensor, to_numpy
 from .acoustics import AcousticSetup
 from .framing import Framing
 from .maps import STGCF, AcousticMaps, MapGrid, Selection, _result
@@ -21,7 +21,8 @@ class GCCStream:
     are kept, for every camera and tracker reading the stream.
 
     `push(samples)` takes (M, S) samples (float32 or float64; any S); audio frame a (0-based, framing
-    `framing`, the paper's 40 ms / 20 ms by default) becomes available once its last sample arrived.
+    `framing`, the paper's 40 ms / 20 ms by default) becomes available once its last sample arrived. The
+    stream keeps the kind, dtype and device of the first samples pushed: numpy samples give numpy GCC.
     """
 
     def __init__(self, setup: AcousticSetup, framing: Framing | None = None, history: int = 15) -> None:
@@ -35,10 +36,13 @@ class GCCStream:
         self.count = 0  # audio frames completed so far
         self._pending: torch.Tensor | None = None  # samples not yet consumed by a complete frame
         self._ring: torch.Tensor | None = None  # (history, P, width); frame a in slot a % history
+        self.numpy = False  # whether the first samples were numpy (then GCC comes out as numpy)
 
     def push(self, samples: Any) -> int:
         """Append samples (M, S); returns the number of audio frames completed by them."""
-        x = as_tensor(samples, "samples")
+        if self._ring is None and self._pending is None:
+            self.numpy = not isinstance(samples, torch.Tensor)
+        x = as_tensor(samples, "samples", device=None if self._pending is None else self._pending.device)
         n_mics = self.setup.mic_positions.shape[0]
         if x.ndim != 2 or x.shape[0] != n_mics:
             raise ValueError(f"samples: expected shape ({n_mics}, S), one channel per microphone, got {tuple(x.shape)}")
@@ -54,24 +58,30 @@ class GCCStream:
         gcc = self.setup.gcc(self.framing.frames(buf[:, first:]))
         if self._ring is None:  # its dtype is that of the first samples pushed
             self._ring = gcc.new_zeros((self.history, *gcc.shape[1:]))
-        slots = (self.count + n_new - keep + torch.arange(keep)) % self.history
+        slots = (self.count + n_new - keep + torch.arange(keep, device=gcc.device)) % self.history
         self._ring[slots] = gcc.to(self._ring.dtype)
         self.count += n_new
         self._pending = buf[:, n_new * self.framing.hop:]
         return n_new
 
-    def window(self, newest: int, length: int) -> torch.Tensor:
+    def window(self, newest: int, length: int) -> Any:
         """GCC of audio frames newest - length + 1 ... newest, oldest first: (length, P, width)."""
         return self.frames(torch.arange(newest - length + 1, newest + 1))
 
-    def frames(self, indices: torch.Tensor) -> torch.Tensor:
-        """GCC of the audio frames `indices` (n,), in that order: (n, P, width)."""
+    def frames(self, indices: Any) -> Any:
+        """GCC of the audio frames `indices` (n,), in that order: (n, P, width), in the stream's kind."""
+        out = self.gcc_of(indices)
+        return to_numpy(out) if self.numpy else out
+
+    def gcc_of(self, indices: Any) -> torch.Tensor:
+        """`frames` as a torch tensor on the stream's device, whatever the stream's kind."""
+        indices = torch.as_tensor(indices)
         first = max(0, self.count - self.history)
         if self._ring is None or int(indices.min()) < first or int(indices.max()) >= self.count:
             raise ValueError(
                 f"indices: audio frames {int(indices.min())} ... {int(indices.max())} are not all in the stream, "
                 f"which holds frames {first} ... {self.count - 1} (history {self.history})")
-        return self._ring[indices % self.history]
+        return self._ring[(indices % self.history).to(self._ring.device)]
 
 
 class StGCFStream:
@@ -98,7 +108,7 @@ class StGCFStream:
         frames = torch.arange(newest - self.m1 + 1, newest + 1)
         missing = frames[self._frame[frames % self.m1] != frames]
         if missing.numel():
-            maps = self.grid.operator(self.stream.frames(missing), torch.float64)
+            maps = self.grid.operator(self.stream.gcc_of(missing), torch.float64).cpu()
             slots = missing % self.m1
             self._maps[slots] = maps
             self._peaks[slots] = maps.flatten(-2).amax(-1)
@@ -106,7 +116,8 @@ class StGCFStream:
         slots_by_t = (newest - torch.arange(self.m1)) % self.m1  # t = 0 (newest) first
         t, k, scores = self.selection.choose(self._peaks[slots_by_t] * self._weights[:, None])
         chosen = self._maps[slots_by_t[t], k] * self._weights[t, None, None]
-        return _result(chosen, self.grid.uv, t, k, scores, self.grid.depths, self.selection.depth_rule)
+        out = _result(chosen, self.grid.uv.cpu(), t, k, scores, self.grid.depths, self.selection.depth_rule)
+        return to_numpy(out) if self.stream.numpy else out
 
     def at_video_frame(self, frame: int, fps: float) -> AcousticMaps:
         """stGCF for video frame `frame` at `fps`: the m1 audio frames ending at its timestamp."""

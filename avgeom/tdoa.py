@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor, returns_input_kind
+from ._convert import as_tensor, device_of, returns_input_kind
 from .mics import checked_pairs
 
 SPEED_OF_SOUND = 340.0
@@ -35,8 +35,9 @@ def tdoa(points: Any, mic_positions: Any, pairs: Any = None, c: float = SPEED_OF
     the points and the microphone positions (except at a microphone, where a distance has no gradient).
     """
     c = check_rate(c, "c")
-    X = as_tensor(points, "points")
-    m = as_tensor(mic_positions, "mic_positions")
+    device = device_of(points, mic_positions)
+    X = as_tensor(points, "points", device=device)
+    m = as_tensor(mic_positions, "mic_positions", device=device)
     if X.ndim == 0 or X.shape[-1] != 3:
         raise ValueError(f"points: expected shape (..., 3), got {tuple(X.shape)}")
     m = _check_mics(m)
@@ -54,8 +55,9 @@ def path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tens
     the TDOA in seconds, fs / c the delay in samples.
     """
     d = torch.cdist(points.reshape(-1, 3), mics, compute_mode="donot_use_mm_for_euclid_dist") * scale
-    incidence = torch.zeros(mics.shape[0], pairs.shape[0], dtype=d.dtype)
-    column = torch.arange(pairs.shape[0])
+    incidence = torch.zeros(mics.shape[0], pairs.shape[0], dtype=d.dtype, device=d.device)
+    column = torch.arange(pairs.shape[0], device=d.device)
+    pairs = pairs.to(d.device)
     incidence[pairs[:, 0], column] += 1
     incidence[pairs[:, 1], column] -= 1
     out = d @ incidence
@@ -70,7 +72,7 @@ def max_lag_samples(mic_positions: Any, fs: float, pairs: Any = None, c: float =
     `pairs` defaults to all i < j. AV16.3 (1.0 m largest spacing, 16 kHz, 340 m/s): 48.
     """
     fs, c = check_rate(fs, "fs"), check_rate(c, "c")
-    m = _check_mics(as_tensor(mic_positions, "mic_positions", torch.float64))
+    m = _check_mics(as_tensor(mic_positions, "mic_positions", torch.float64, torch.device("cpu")))
     i, j = checked_pairs(pairs, m.shape[0]).unbind(-1)
     spacing = float((m[i] - m[j]).norm(dim=-1).max())
     return math.ceil(spacing * fs / c - 1e-9)
@@ -78,16 +80,16 @@ def max_lag_samples(mic_positions: Any, fs: float, pairs: Any = None, c: float =
 
 @dataclass(frozen=True)
 class LagTable:
-    """Integer TDOAs ``rint(tau * lag_rate)`` (..., P) int64 lags for GCC frames whose lag axis runs at
-    `lag_rate` Hz keeping lags -max_lag ... +max_lag; `index` is the position on the GCC lag axis
-    (lag + max_lag)."""
+    """Integer TDOAs ``rint(tau * lag_rate)`` (..., P) int64 lags (numpy or torch, as `lag_table` was
+    given) for GCC frames whose lag axis runs at `lag_rate` Hz keeping lags -max_lag ... +max_lag; `index`
+    is the position on the GCC lag axis (lag + max_lag)."""
 
-    lags: torch.Tensor
+    lags: Any
     lag_rate: float
     max_lag: int
 
     @property
-    def index(self) -> torch.Tensor:
+    def index(self) -> Any:
         """GCC lag-axis indices (..., P) int64, in [0, 2 max_lag]."""
         return self.lags + self.max_lag
 
@@ -101,6 +103,7 @@ class LagTable:
                 f"gcc: expected {2 * self.max_lag + 1} lags (max_lag {self.max_lag} of the lag table), got {width}")
 
 
+@returns_input_kind
 def lag_table(
     points: Any,
     mic_positions: Any,
@@ -117,8 +120,9 @@ def lag_table(
     lag exceeds it.
     """
     lag_rate, c = check_rate(lag_rate, "lag_rate"), check_rate(c, "c")
-    X = as_tensor(points, "points", torch.float64)
-    m = as_tensor(mic_positions, "mic_positions", torch.float64)
+    device = device_of(points, mic_positions)
+    X = as_tensor(points, "points", torch.float64, device)
+    m = as_tensor(mic_positions, "mic_positions", torch.float64, device)
     if not torch.isfinite(X).all():
         raise ValueError("points: contains NaN or infinite values (e.g. pixels the camera cannot image)")
     pairs = checked_pairs(pairs, _check_mics(m).shape[0])

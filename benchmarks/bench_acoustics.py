@@ -100,12 +100,12 @@ def main() -> None:
     stream = GCCStream(setup)
     st = StGCFStream(stream, grid)
     ours_peaks = {}
-    stream.push(x[:, : 640 * first])
+    stream.push(torch.from_numpy(x[:, : 640 * first]))
     ours_peaks[first] = st.at_video_frame(first, rig.fps)  # the first window: 15 maps at once
     per_frame = []
     for fr in range(first + 1, first + 1 + args.frames):
         t = time.perf_counter()
-        stream.push(x[:, 640 * (fr - 1): 640 * fr])
+        stream.push(torch.from_numpy(x[:, 640 * (fr - 1): 640 * fr]))
         ours_peaks[fr] = st.at_video_frame(fr, rig.fps)
         per_frame.append(time.perf_counter() - t)
     ours_stgcf = median(per_frame)

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import scipy.io.wavfile
 import scipy.signal
+import torch
 from pyroomacoustics.experimental import measure_rt60
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the shared source placement
@@ -112,7 +113,7 @@ def main() -> None:
                 errors = results[rt60].setdefault(camera, [])
                 rms = np.sqrt(np.mean(speech**2))
                 for fr in range(1, x.shape[1] // 640):
-                    stream.push(x[:, 640 * (fr - 1): 640 * fr])
+                    stream.push(torch.from_numpy(x[:, 640 * (fr - 1): 640 * fr]))
                     dry = speech[max(0, 640 * fr - window): 640 * fr]
                     if fr >= 8 and np.sqrt(np.mean(dry**2)) >= 0.1 * rms:
                         errors.append(float(np.linalg.norm(stgcf.at_video_frame(fr, rig.fps).peak_uv.numpy() - uv)))

@@ -78,9 +78,9 @@ def test_grid_tables_use_the_change_encoding_and_stay_exact():
     table = lag_table(points, m, 16000)
     gcc = np.random.default_rng(0).standard_normal((2, 120, 97)).astype(np.float32)
     op = GCFOperator(table, 97)
-    assert op.axis is not None and op.nnz < 0.5 * table.lags.numel()
-    np.testing.assert_allclose(op(gcc).numpy(), plain_gcf(gcc, table.index.numpy()), atol=1e-6)
-    np.testing.assert_allclose(gcf(gcc, table), op(gcc).numpy(), atol=1e-6)
+    assert op.axis is not None and op.nnz < 0.5 * table.lags.size
+    np.testing.assert_allclose(op(gcc), plain_gcf(gcc, table.index), atol=1e-6)
+    np.testing.assert_allclose(gcf(gcc, table), op(gcc), atol=1e-6)
 
 
 def test_lag_index_and_gcc_checks():

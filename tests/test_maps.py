@@ -63,7 +63,7 @@ def test_depth_lists(rig):
        step=st.floats(0.03, 1.0))
 def test_room_grid_fills_the_box_strictly_inside(lo, size, step):
     lo_, hi_ = np.array(lo), np.array(lo) + np.array(size)
-    g = room_grid(lo_, hi_, step).numpy()
+    g = room_grid(lo_, hi_, step)
     assert g.ndim == 4 and g.shape[-1] == 3
     assert room_mask(g, (lo_, hi_)).all()
     for axis in range(3):
@@ -214,7 +214,7 @@ def test_gcc_stream_matches_batch_gcc_in_any_chunking(setup):
     stream = GCCStream(setup, history=20)
     start = 0
     for size in (100, 639, 1, 2000, 5000, 260, 8000):
-        stream.push(x[:, start: start + size])
+        stream.push(torch.from_numpy(x[:, start: start + size]))
         start += size
     assert start == 16000 and stream.count == batch.shape[0] == 49
     torch.testing.assert_close(stream.window(48, 20), batch[29:49])
@@ -254,7 +254,7 @@ def test_stgcf_stream_equals_batch_and_computes_each_audio_frame_once(rig, setup
     other = MapGrid(rig.cameras["cam2"], image_grid(360, 288, step=12.0), rig.depths("seq24", "cam2"), setup)
     cam1, cam2 = StGCFStream(stream, streamed), StGCFStream(stream, other)  # two cameras, one GCC
     for fr in range(1, 31):  # 25 fps: 640 new samples per video frame
-        stream.push(audio[:, 640 * (fr - 1): 640 * fr])
+        stream.push(torch.from_numpy(audio[:, 640 * (fr - 1): 640 * fr]))
         if fr < 8:  # audio frame 2 fr - 2 needs 14 before it
             with pytest.raises(ValueError, match="are not all in the stream"):
                 cam1.at_video_frame(fr, 25.0)

@@ -77,17 +77,17 @@ def test_lag_table_rounds_half_to_even_like_rint():
     m = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
     p = np.stack([[2.75, 3.25, 1.25, 0.5], np.zeros(4), np.zeros(4)], axis=1)
     table = lag_table(p, m, lag_rate=1.0, c=1.0)
-    np.testing.assert_array_equal(table.lags.numpy()[:, 0], [0, 2, -2, -4])  # 0.5, 1.5, -2.5, -4
-    assert table.max_lag == 5 and table.lags.dtype == torch.int64
-    np.testing.assert_array_equal(table.index.numpy()[:, 0], [5, 7, 3, 1])
+    np.testing.assert_array_equal(table.lags[:, 0], [0, 2, -2, -4])  # 0.5, 1.5, -2.5, -4
+    assert table.max_lag == 5 and table.lags.dtype == np.int64
+    np.testing.assert_array_equal(table.index[:, 0], [5, 7, 3, 1])
 
 
 def test_lag_table_matches_rint_on_a_volume():
     m = av163_mics()
     p = np.random.default_rng(1).uniform([-1.8, -3, 0], [1.8, 2, 1.5], (5000, 3))
     table = lag_table(p, m, 16000)
-    np.testing.assert_array_equal(table.lags.numpy(), np.rint(tdoa(p, m) * 16000))
-    assert np.abs(table.lags.numpy()).max() <= 48
+    np.testing.assert_array_equal(table.lags, np.rint(tdoa(p, m) * 16000))
+    assert np.abs(table.lags).max() <= 48
 
 
 def test_lag_table_rate_and_width_checks():
