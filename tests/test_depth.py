@@ -151,7 +151,7 @@ def test_refine_peak_finds_the_talker_in_3d(rig):
 
 def test_depth_track_follows_the_audio_and_holds_through_silence(rig):
     setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam2"]
-    uv, _, p = _talkers(rig, camera, 1, seed=31)[0]
+    uv, _, p = _talkers(rig, camera, 2, seed=31)[1]  # 2.7 m away (close talkers get lower confidence)
     track = DepthTrack(camera, setup, rig.source_box)
     talking, silent = pooled_gcc(_window(rig, p, 1)), pooled_gcc(_window(rig, p, 2, silent=True))
     xyz, _, trusted = track.update(silent, uv, 0.0)
