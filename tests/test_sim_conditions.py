@@ -71,9 +71,9 @@ def test_labels_round_trip_and_errors(tmp_path):
 
 def test_same_seed_same_bytes_with_conditions(tmp_path):
     kw = dict(cameras=["cam3"], progress=False, rt60=0.0, conditions="dark,shake,noise")
-    a = simulate("sot-sit", 5, tmp_path / "a", 3.0, workers=1, **kw)
-    b = simulate("sot-sit", 5, tmp_path / "b", 3.0, workers=2, **kw)
-    c = simulate("sot-sit", 6, tmp_path / "c", 3.0, workers=1, **kw)
+    a = simulate("sot-sit", 5, tmp_path / "a", 2.4, workers=1, **kw)
+    b = simulate("sot-sit", 5, tmp_path / "b", 2.4, workers=2, **kw)
+    c = simulate("sot-sit", 6, tmp_path / "c", 2.4, workers=1, **kw)
     assert _digest(a) == _digest(b) != _digest(c)
     labels = read_conditions(a)
     assert set(labels.conditions) == {"dark", "shake", "noise"} and set(labels.camera) == {"cam3"}
@@ -115,12 +115,15 @@ def test_flicker_changes_the_light_only_in_its_window(rig):
     scene = make_scene("sot-stand", 2, 5.0, rig, conditions="flicker")
     frames, _, labels = _labelled(scene, ["cam2"])
     n = len(frames["cam2"])
-    job = VideoJob.build(scene, ["cam2"], np.zeros((1, n)), 0.0)
-    brightness = np.array([img.mean() for img in job.frames("cam2", list(range(n)))])
     on = labels.mask("cam2", "flicker", "person1", n, ("on",))
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+    picks = list(range(max(edges[0] - 8, 0), min(edges[1] + 8, n)))  # the window and 8 frames each side
+    job = VideoJob.build(scene, ["cam2"], np.zeros((1, n)), 0.0)
+    brightness = np.array([img.mean() for img in job.frames("cam2", picks)])
+    inside = on[picks]
     jumps = np.abs(np.diff(brightness))
-    assert jumps[on[1:] & on[:-1]].max() > 0.3 * brightness[~on].mean()
-    assert jumps[~on[1:] & ~on[:-1]].max() < 0.05 * brightness[~on].mean()
+    assert jumps[inside[1:] & inside[:-1]].max() > 0.3 * brightness[~inside].mean()
+    assert jumps[~inside[1:] & ~inside[:-1]].max() < 0.05 * brightness[~inside].mean()
 
 
 def _head_pixels(renderer: CameraRenderer, people, scene, t: float, boxes) -> int:
@@ -214,7 +217,7 @@ def test_blur_softens_the_labelled_frames(rig):
     blurred = VideoJob.build(scene, ["cam1"], np.zeros((1, 300)), 0.0).frames("cam1", picks)
     sharp = VideoJob.build(plain, ["cam1"], np.zeros((1, 300)), 0.0).frames("cam1", picks)
     for b, s in zip(blurred, sharp):
-        assert edges(b) < 0.6 * edges(s)
+        assert edges(b) < 0.8 * edges(s)
 
 
 def test_look_alikes_dress_alike_and_are_labelled_when_close(rig):

@@ -71,6 +71,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.out is None or (args.scenario is None) == (args.split is None):
         print("stnet simulate: give --out and either a SCENARIO or --split (see --help)", file=sys.stderr)
         return 2
+    if args.split and args.condition:
+        print("stnet simulate: --condition applies to one SCENARIO; a split lists its own conditions", file=sys.stderr)
+        return 2
     if args.scenario is not None and args.scenario not in SCENARIOS:
         print(f"stnet simulate: unknown scenario {args.scenario!r}; expected one of {', '.join(SCENARIOS)}",
               file=sys.stderr)

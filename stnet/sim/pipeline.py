@@ -242,10 +242,18 @@ def shake_table(scene: Scene, frames: Mapping[str, np.ndarray]) -> str:
 
 
 def describe(scene: Scene, settings: Mapping) -> dict:
-    """A JSON-ready description of the scene: scenario, seed, duration, settings, conditions, and per
-    person the height, voice pitch and talk spurts."""
+    """A JSON-ready description of the scene: scenario, seed, duration, settings, conditions with their
+    windows (seconds), and per person the height, voice pitch and talk spurts."""
+    fx = scene.effects
+    effects = {key: [list(w) for w in getattr(fx, key)] for key in ("light", "flicker", "shake", "blur", "noise")
+               if getattr(fx, key)}
+    if fx.interferer is not None:
+        effects["interferer"] = {"kind": fx.interferer.kind, "position_m": fx.interferer.position.tolist(),
+                                 "windows_s_db": [list(w) for w in fx.interferer.windows]}
+    if fx.occluders:
+        effects["occluders_s"] = [list(box.span) for box in fx.occluders]
     return {"scenario": scene.scenario, "seed": scene.seed, "duration_s": scene.duration, "settings": dict(settings),
-            "conditions": list(scene.conditions),
+            "conditions": list(scene.conditions), "effects": effects,
             "people": {p.id: {"height_m": p.height, "f0_hz": p.f0, "talk_spurts_s": p.speech.intervals.tolist()}
                        for p in scene.people}}
 

@@ -26,13 +26,13 @@ class SceneSpec(NamedTuple):
 
 
 ROBUST_SCENARIOS: dict[str, tuple[str, ...]] = {
-    "dark": ("sot-sit", "mot-sit", "sot-walk", "mot-cross", "sot-stand"),
-    "flicker": ("sot-stand", "mot-sit", "sot-walk", "mot-three", "sot-sit"),
+    "dark": ("sot-walk", "mot-sit", "sot-sit", "mot-cross", "sot-stand"),
+    "flicker": ("sot-walk", "mot-sit", "sot-stand", "mot-three", "mot-cross"),
     "look-alike": ("mot-cross", "mot-stand", "mot-occlude", "mot-cross", "mot-stand"),
     "occlusion-person": ("sot-stand", "mot-stand", "sot-stand", "mot-stand", "sot-stand"),
     "occlusion-object": ("sot-sit", "sot-stand", "mot-sit", "sot2-silent-second", "mot-stand"),
     "out-of-view": ("sot-walk", "sot-stand", "mot-cross", "sot-walk", "mot-stand"),
-    "shake": ("sot-stand", "sot-sit", "mot-cross", "mot-sit", "sot-walk"),
+    "shake": ("sot-walk", "sot-sit", "mot-cross", "mot-sit", "sot-stand"),
     "blur": ("sot-walk", "sot-sit", "mot-sit", "mot-cross", "sot-stand"),
     "interferer": ("sot-sit", "sot-walk", "mot-sit", "sot-stand", "mot-cross"),
     "target-silent": ("mot-stand", "mot-sit", "mot-cross", "mot-occlude", "mot-three"),
@@ -40,8 +40,9 @@ ROBUST_SCENARIOS: dict[str, tuple[str, ...]] = {
     "noise": ("sot-stand", "sot-sit", "mot-cross", "sot-walk", "mot-sit"),
     "meeting": ("mot-sit", "mot-stand", "mot-three", "mot-sit", "mot-stand"),
 }
-"""Per condition (or preset), the scenarios of its robust scenes: the first for the test part, all
-five (at other seeds) for the training part."""
+"""Per condition (or preset), the scenarios of its robust scenes: the first for the test part (one where
+the condition breaks its modality: light, shake and blur on a walker, whom a blinded tracker loses),
+all five (at other seeds) for the training part."""
 
 ROBUST_TEST: tuple[SceneSpec, ...] = tuple(
     SceneSpec(scenarios[0], 3101 + k, 12.0, (name,)) for k, (name, scenarios) in enumerate(ROBUST_SCENARIOS.items()))
