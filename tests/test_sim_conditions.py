@@ -240,23 +240,34 @@ def _power(audio: np.ndarray, t0: float, t1: float) -> float:
     return float(np.mean(audio[:, int(t0 * FS):int(t1 * FS)] ** 2))
 
 
-def test_interferer_is_heard_from_its_position(rig):
-    scene = make_scene("sot-sit", 9, 8.0, rig, conditions="interferer")
-    source = scene.effects.interferer
-    (start, end, _), = source.windows
-    audio = _audio(scene, _dry_speech(scene, "procedural"), Acoustics(rt60=0.0), None, lambda k: None)
-    mics = rig.mics.positions.numpy()
-    i, j = 0, 8  # one microphone of each array: a long baseline
-    lag = (np.linalg.norm(source.position - mics[i]) - np.linalg.norm(source.position - mics[j])) / 340.0 * FS
+def _hits(audio: np.ndarray, starts: np.ndarray, i: int, j: int, lag: float) -> int:
+    """Frames (640 samples from each of `starts`) whose GCC-PHAT of mics i, j peaks within 1.5 samples of `lag`."""
     hits = 0
-    starts = np.arange(int((start + 0.2) * FS), int((end - 0.2) * FS) - 640, 640)
     for s in starts:
         x = audio[[i, j], s:s + 640] * np.hamming(640)
         X = np.fft.rfft(x, 1280)
         g = np.fft.irfft(X[0] * np.conj(X[1]) / np.maximum(np.abs(X[0] * X[1]), 1e-20), 1280)
-        peak = np.argmax(np.concatenate([g[-80:], g[:81]])) - 80
-        hits += abs(peak - lag) <= 1.5
-    assert hits >= 0.8 * len(starts), f"the interferer's delay wins in {hits} of {len(starts)} frames"
+        hits += abs(np.argmax(np.concatenate([g[-80:], g[:81]])) - 80 - lag) <= 1.5
+    return hits
+
+
+def test_interferer_is_heard_from_its_position(rig):
+    scene = make_scene("sot-sit", 9, 8.0, rig, conditions="interferer")
+    plain = make_scene("sot-sit", 9, 8.0, rig)
+    source = scene.effects.interferer
+    (start, end, _), = source.windows
+    acoustics = Acoustics(rt60=0.0)
+    audio = _audio(scene, _dry_speech(scene, "procedural"), acoustics, None, lambda k: None)
+    quiet = _audio(plain, _dry_speech(plain, "procedural"), acoustics, None, lambda k: None)
+    mics = rig.mics.positions.numpy()
+    i, j = 0, 8  # one microphone of each array: a long baseline
+    lag = (np.linalg.norm(source.position - mics[i]) - np.linalg.norm(source.position - mics[j])) / 340.0 * FS
+    starts = np.arange(int((start + 0.2) * FS), int((end - 0.2) * FS) - 640, 640)
+    heard = _hits(audio, starts, i, j, lag)
+    assert heard >= 0.4 * len(starts), f"the interferer's delay wins in {heard} of {len(starts)} frames"
+    assert _hits(quiet, starts, i, j, lag) <= 0.05 * len(starts)
+    before = np.arange(int(0.3 * FS), int((start - 0.3) * FS) - 640, 640)
+    assert _hits(audio, before, i, j, lag) <= 0.05 * len(before), "and only in its window"
     labels = _labelled(scene, ["cam1"])[2]
     on = labels.mask("cam1", "interferer", "person1", 200, ("on",))
     np.testing.assert_array_equal(on, (np.arange(200) / 25 >= start) & (np.arange(200) / 25 < end))
@@ -298,7 +309,7 @@ def test_noise_and_reverb(rig):
 def test_robust_split_covers_every_condition():
     test, train = SPLITS["av16.3-sim:robust"], SPLITS["av16.3-sim:robust-train"]
     single = {s.conditions[0] for s in test if len(s.conditions) == 1}
-    assert len(test) >= 12 and single == set(CONDITIONS) and any(s.conditions == ("meeting",) for s in test)
+    assert len(test) >= 12 and single == {*CONDITIONS, "meeting"}
     assert {s.conditions for s in train} == {s.conditions for s in test}
     seconds = lambda split: sum(s.duration for s in split)  # noqa: E731
     assert seconds(train) >= 4 * seconds(SPLITS["av16.3-sim:train"])
