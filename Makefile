@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-slow demo bench lint clean
+.PHONY: test test-slow demo bench lint docs clean
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -18,6 +18,8 @@ $(STAMP): requirements.txt pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/mypy avgeom tests/types_contract.py
+	$(MAKE) docs
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q -m "not slow"
 
 test-slow: $(STAMP)
@@ -28,6 +30,10 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
+
+# The API reference of avgeom, from its docstrings, in build/docs (ignored by git); a warning fails it.
+docs: $(STAMP)
+	$(BIN)/python -W error -m pdoc avgeom '!avgeom.calib' --docformat markdown -o build/docs
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -21,6 +21,9 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 Array = TypeVar("Array", np.ndarray, torch.Tensor)
 """A numpy array or a torch tensor; a function typed ``(x: Array) -> Array`` returns the kind it is given."""
+
+NumpyLike = np.ndarray | Sequence[Any] | float
+"""What the contract turns into numpy results: numpy arrays, nested sequences of numbers, numbers."""
 
 FLOAT_DTYPES = (torch.float32, torch.float64)
 

@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import torch
 from kornia.geometry.calibration import distort_points
 
-from ._convert import as_tensor, device_of, returns_input_kind
+from ._convert import NumpyLike, as_tensor, device_of, returns_input_kind
 
 UNDISTORT_MAX_STEPS = 12
 """Most Newton steps of the undistortion; it stops earlier once no step exceeds the tolerance."""
@@ -126,15 +126,25 @@ class Camera:
         positive = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0]
         return math.sqrt(min(positive)) if positive else math.inf
 
+    @overload
+    def depth(self, points: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def depth(self, points: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def depth(self, points: Any) -> torch.Tensor:
+    def depth(self, points: Any) -> Any:
         """Camera-frame z of world points: (..., 3) -> (...), metres."""
         X = _points(points, "points", 3)
         E = self.extrinsic.to(X)
         return X @ E[2, :3] + E[2, 3]
 
+    @overload
+    def project(self, points: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def project(self, points: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def project(self, points: Any) -> torch.Tensor:
+    def project(self, points: Any) -> Any:
         """World points (..., 3) metres -> pixels (..., 2).
 
         NaN where the depth is ≤ 0 (behind the camera) or the point lies beyond `valid_radius`
@@ -152,8 +162,15 @@ class Camera:
         uv = xd @ K[:2, :2].T + K[:2, 2]
         return torch.where(inside, uv, torch.full_like(uv, math.nan))
 
+    @overload
+    def backproject(self, uv: torch.Tensor, depth: Any) -> torch.Tensor: ...
+    @overload
+    def backproject(self, uv: Any, depth: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def backproject(self, uv: NumpyLike, depth: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def backproject(self, uv: Any, depth: Any) -> torch.Tensor:
+    def backproject(self, uv: Any, depth: Any) -> Any:
         """Pixels (..., 2) at camera-frame depths (...) metres -> world points (..., 3).
 
         `depth` broadcasts against the pixels' leading dimensions; it must be finite and > 0. Pixels the
@@ -174,8 +191,15 @@ class Camera:
         M_inv, b = self._camera_to_world(uv)
         return (d[..., None] * rays) @ M_inv.T + b
 
+    @overload
+    def depth_planes(self, uv: torch.Tensor, depths: Any) -> torch.Tensor: ...
+    @overload
+    def depth_planes(self, uv: Any, depths: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def depth_planes(self, uv: NumpyLike, depths: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def depth_planes(self, uv: Any, depths: Any) -> torch.Tensor:
+    def depth_planes(self, uv: Any, depths: Any) -> Any:
         """Back-project pixels (..., 2) at each of D depths (D,) -> world points (D, ..., 3).
 
         The rays are undistorted once; each depth plane then costs one multiply-add per point.
@@ -189,8 +213,13 @@ class Camera:
         directions = self._rays(uv) @ M_inv.T
         return torch.addcmul(b, d.reshape((-1,) + (1,) * directions.ndim), directions)
 
+    @overload
+    def is_visible(self, points: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def is_visible(self, points: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def is_visible(self, points: Any) -> torch.Tensor:
+    def is_visible(self, points: Any) -> Any:
         """True for world points (..., 3) in front of the camera whose pixel lies inside the image,
         i.e. -0.5 ≤ u ≤ width - 0.5 and -0.5 ≤ v ≤ height - 0.5 (pixel edges)."""
         uv = self.project(as_tensor(points, "points"))

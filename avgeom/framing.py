@@ -13,13 +13,13 @@ At 16 kHz, 25 fps, 640 / 320 samples this is the paper's ``a = 2 f - 2``: the 40
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor, returns_input_kind
+from ._convert import NumpyLike, as_tensor, returns_input_kind
 
 _TIME_TOL = 1e-9
 """Slack when rounding a timestamp to a frame index (25 fps with 16 kHz audio is exact anyway)."""
@@ -55,8 +55,13 @@ class Framing:
         """Number of whole frames in `num_samples` samples (a partial last frame is dropped)."""
         return 0 if num_samples < self.length else 1 + (num_samples - self.length) // self.hop
 
+    @overload
+    def frames(self, signal: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def frames(self, signal: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def frames(self, signal: Any) -> torch.Tensor:
+    def frames(self, signal: Any) -> Any:
         """Windowed frames of a signal (channels, samples) -> (T, channels, length), T = `count`.
 
         Floating input keeps its dtype (float32 audio gives float32 frames); integer PCM becomes float64.

@@ -20,21 +20,37 @@ per channel and frame, one product and one inverse FFT per pair. Silent or zero 
 from __future__ import annotations
 
 from numbers import Integral
-from typing import Any
+from typing import Any, overload
 
+import numpy as np
 import torch
 
-from ._convert import as_tensor, returns_input_kind
+from ._convert import NumpyLike, as_tensor, returns_input_kind
 from .mics import checked_pairs
 
 
+@overload
+def gcc_phat(frames: torch.Tensor, pairs: Any = ..., max_lag: int | None = ...,
+             upsample: int = ...) -> torch.Tensor: ...
+
+@overload
+def gcc_phat(frames: NumpyLike, pairs: Any = ..., max_lag: int | None = ..., upsample: int = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
-def gcc_phat(frames: Any, pairs: Any = None, max_lag: int | None = None, upsample: int = 1) -> torch.Tensor:
+def gcc_phat(frames: Any, pairs: Any = None, max_lag: int | None = None, upsample: int = 1) -> Any:
     """GCC-PHAT of windowed frames (..., M, N) for pairs (P, 2) -> (..., P, 2 r max_lag + 1), r = `upsample`.
 
     `pairs` defaults to all i < j; `max_lag` (samples, at most N - 1) defaults to N - 1. Pass the
     geometry's bound (`max_lag_samples`) to keep only the lags a source can produce. The output has the
     frames' floating dtype. Raises ValueError on NaN or infinite samples.
+    A frame and its copy delayed by 3 samples peak at lag -3 for pair (0, 1) (mic 0 hears it first):
+
+    >>> x = np.random.default_rng(0).standard_normal(640)
+    >>> frames = np.stack([x, np.roll(x, 3)])[None] * np.hamming(640)
+    >>> g = gcc_phat(frames, max_lag=10)
+    >>> g.shape, int(g[0, 0].argmax()) - 10
+    ((1, 1, 21), -3)
     """
     x = as_tensor(frames, "frames")
     if x.ndim < 2:

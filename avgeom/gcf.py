@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import Any, overload
 
+import numpy as np
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor, device_of, returns_input_kind
+from ._convert import NumpyLike, as_tensor, device_of, returns_input_kind
 from .tdoa import SPEED_OF_SOUND, LagTable, tdoa
 
 _CHUNK = 4096
@@ -79,8 +80,13 @@ class GCFOperator:
             return self._moved[key]
         return self.matrix, self.mask
 
+    @overload
+    def __call__(self, gcc: torch.Tensor, dtype: torch.dtype | None = ...) -> torch.Tensor: ...
+    @overload
+    def __call__(self, gcc: NumpyLike, dtype: torch.dtype | None = ...) -> np.ndarray: ...
+
     @returns_input_kind
-    def __call__(self, gcc: Any, dtype: torch.dtype | None = None) -> torch.Tensor:
+    def __call__(self, gcc: Any, dtype: torch.dtype | None = None) -> Any:
         """GCF (T, ...) of GCC frames (T, P, width), in `dtype` (default the GCC's; sums run in float64), on
         the GCC's device."""
         g = as_tensor(gcc, "gcc")
@@ -98,13 +104,23 @@ class GCFOperator:
         return out.to(dtype or g.dtype)
 
 
+@overload
+def gcf(gcc: torch.Tensor, lag_index: Any, paired: bool = ...) -> torch.Tensor: ...
+
+@overload
+def gcf(gcc: NumpyLike, lag_index: Any, paired: bool = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
-def gcf(gcc: Any, lag_index: Any, paired: bool = False) -> torch.Tensor:
+def gcf(gcc: Any, lag_index: Any, paired: bool = False) -> Any:
     """GCF of GCC frames (T, P, L) at integer lag indices (..., P) -> (T, ...): the mean over pairs.
 
     `lag_index` holds GCC lag-axis indices (lag + max_lag), or is a `LagTable`. With ``paired=True`` it
     has a leading axis of T, (T, ..., P), and frame t is read only at table t. For a table used more than
     once, build a `GCFOperator` and call it instead.
+    >>> g = np.zeros((1, 2, 5)); g[0, 0, 1] = 1.0; g[0, 1, 3] = 0.5
+    >>> gcf(g, np.array([[1, 3], [0, 0]]))  # two points: (1 + 0.5) / 2 and 0
+    array([[0.75, 0.  ]])
     """
     g = as_tensor(gcc, "gcc")
     if g.ndim != 3:
@@ -133,13 +149,26 @@ def lookup_matrix(flat: torch.Tensor, n_cols: int) -> torch.Tensor:
     return _rows_matrix(flat, n_cols, None)
 
 
+@overload
+def gcf_fractional(gcc: torch.Tensor, position: Any, kernel: str = ...) -> torch.Tensor: ...
+
+@overload
+def gcf_fractional(gcc: Any, position: torch.Tensor, kernel: str = ...) -> torch.Tensor: ...
+
+@overload
+def gcf_fractional(gcc: NumpyLike, position: NumpyLike, kernel: str = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
-def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> torch.Tensor:
+def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> Any:
     """GCF of GCC frames (T, P, L) at fractional lag-axis positions (..., P) -> (T, ...), differentiable.
 
     `position` is lag + max_lag in (possibly fractional) samples of the GCC's lag axis; values between
     lags are interpolated with `kernel` "linear" or "cubic" (Catmull-Rom: exact at whole lags, continuous
     first derivative). Positions outside [0, L - 1] read the edge value.
+    >>> g = np.zeros((1, 1, 5)); g[0, 0, 2] = 1.0
+    >>> gcf_fractional(g, np.array([[2.0], [2.5]]), kernel="linear")
+    array([[1. , 0.5]])
     """
     device = device_of(gcc, position)
     g = as_tensor(gcc, "gcc", device=device)
@@ -159,6 +188,23 @@ def gcf_fractional(gcc: Any, position: Any, kernel: str = "cubic") -> torch.Tens
     return torch.cat(blocks, dim=1).reshape(g.shape[0], *x.shape[:-1])
 
 
+@overload
+def gcf_at(gcc: torch.Tensor, points: Any, mic_positions: Any, lag_rate: float, pairs: Any = ..., c: float = ...,
+           kernel: str = ...) -> torch.Tensor: ...
+
+@overload
+def gcf_at(gcc: Any, points: torch.Tensor, mic_positions: Any, lag_rate: float, pairs: Any = ..., c: float = ...,
+           kernel: str = ...) -> torch.Tensor: ...
+
+@overload
+def gcf_at(gcc: Any, points: Any, mic_positions: torch.Tensor, lag_rate: float, pairs: Any = ..., c: float = ...,
+           kernel: str = ...) -> torch.Tensor: ...
+
+@overload
+def gcf_at(gcc: NumpyLike, points: NumpyLike, mic_positions: NumpyLike, lag_rate: float, pairs: Any = ...,
+           c: float = ..., kernel: str = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
 def gcf_at(
     gcc: Any,
@@ -168,12 +214,16 @@ def gcf_at(
     pairs: Any = None,
     c: float = SPEED_OF_SOUND,
     kernel: str = "cubic",
-) -> torch.Tensor:
+) -> Any:
     """GCF of GCC frames (T, P, L) at the exact delays of `points` (..., 3) -> (T, ...), differentiable
     with respect to the points and the microphone positions (M, 3).
 
     `lag_rate` is the rate of the GCC's lag axis in Hz: the sample rate times `gcc_phat`'s `upsample`;
     the zero lag is the middle of the L lags. See `gcf_fractional` for `kernel`.
+    >>> mics = np.array([[0.0, 0.0, 0.0], [0.34, 0.0, 0.0]])
+    >>> g = np.zeros((1, 1, 41)); g[0, 0, 20 + 16] = 1.0  # the GCC of a source 1 ms farther from mic 0
+    >>> gcf_at(g, np.array([[1.0, 0.0, 0.0]]), mics, 16000.0)
+    array([[1.]])
     """
     g = as_tensor(gcc, "gcc", device=device_of(gcc, points, mic_positions))
     if g.ndim != 3 or g.shape[-1] % 2 == 0:

@@ -7,11 +7,12 @@ with ``grid.reshape(-1, 2)`` for a point list in row-major (y, then x) order.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, overload
 
+import numpy as np
 import torch
 
-from ._convert import as_tensor, device_of, returns_input_kind
+from ._convert import NumpyLike, as_tensor, device_of, returns_input_kind
 
 
 def image_grid(width: int, height: int, step: float = 3.0, device: torch.device | str | None = None) -> torch.Tensor:
@@ -47,8 +48,18 @@ def _grid(u0: float, v0: float, u1: float, v1: float, nx: int, ny: int,
     return torch.stack([uu, vv], dim=-1)
 
 
+@overload
+def room_grid(lo: torch.Tensor, hi: Any, step: float = ...) -> torch.Tensor: ...
+
+@overload
+def room_grid(lo: Any, hi: torch.Tensor, step: float = ...) -> torch.Tensor: ...
+
+@overload
+def room_grid(lo: NumpyLike, hi: NumpyLike, step: float = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
-def room_grid(lo: Any, hi: Any, step: float = 0.1) -> torch.Tensor:
+def room_grid(lo: Any, hi: Any, step: float = 0.1) -> Any:
     """Cell centres of a `step`-metre lattice filling the box [lo, hi] (world metres, (3,) each):
     (nx, ny, nz, 3) float64, [x, y, z] last, ceil(size / step) cells per axis centred in the box, so every
     point is strictly inside it (the room mask keeps them all)."""
@@ -64,8 +75,18 @@ def room_grid(lo: Any, hi: Any, step: float = 0.1) -> torch.Tensor:
     return torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1)
 
 
+@overload
+def room_mask(points: torch.Tensor, box: tuple[Any, Any]) -> torch.Tensor: ...
+
+@overload
+def room_mask(points: Any, box: tuple[torch.Tensor, Any] | tuple[Any, torch.Tensor]) -> torch.Tensor: ...
+
+@overload
+def room_mask(points: NumpyLike, box: tuple[NumpyLike, NumpyLike]) -> np.ndarray: ...
+
+
 @returns_input_kind
-def room_mask(points: Any, box: tuple[Any, Any]) -> torch.Tensor:
+def room_mask(points: Any, box: tuple[Any, Any]) -> Any:
     """True for points (..., 3) strictly inside the box (lo (3,), hi (3,)) metres."""
     p = as_tensor(points, "points", device=device_of(points, box))
     lo, hi = (as_tensor(b, "box", p.dtype, p.device) for b in box)

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, overload
 
 import numpy as np
 import torch
 
-from ._convert import as_tensor, device_of, returns_input_kind
+from ._convert import Array, NumpyLike, as_tensor, device_of, returns_input_kind
 from .acoustics import AcousticSetup
 from .gcf import GCFOperator, gcc_columns, lookup_matrix
 from .grids import box_grid
@@ -87,16 +87,17 @@ VGGCF = Selection(m2=3)
 
 
 @dataclass(frozen=True)
-class AcousticMaps:
-    """Chosen maps (m2, ny, nx) (penalised GCF, [row = y, col = x]) with their frame t (frames back from the
-    newest), depth index k and penalised guidance score (m2,), descending; the pixel (u, v) of the highest
-    peak, and D_kmax as a depth index and in metres."""
+class AcousticMaps(Generic[Array]):
+    """Chosen maps (m2, ny, nx) float64 (penalised GCF, [row = y, col = x]) with their frame t (frames back
+    from the newest), depth index k and penalised guidance score (m2,), descending; the pixel (u, v) (2,)
+    of the highest peak, and D_kmax as a depth index and in metres. Arrays are numpy or torch
+    (`AcousticMaps[np.ndarray]` or `AcousticMaps[torch.Tensor]`), as the function that made them was given."""
 
-    maps: torch.Tensor
-    t: torch.Tensor
-    k: torch.Tensor
-    scores: torch.Tensor
-    peak_uv: torch.Tensor
+    maps: Array
+    t: Array
+    k: Array
+    scores: Array
+    peak_uv: Array
     depth_index: int
     depth: float
 
@@ -133,14 +134,26 @@ class MapGrid:
     def lag_rate(self) -> float:
         return self.setup.lag_rate
 
+    @overload
+    def __call__(self, gcc: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def __call__(self, gcc: NumpyLike) -> np.ndarray: ...
+
     @returns_input_kind
-    def __call__(self, gcc: Any) -> torch.Tensor:
+    def __call__(self, gcc: Any) -> Any:
         """Maps (T, D, ny, nx) of GCC frames (T, P, width), in the GCC's dtype, kind and device."""
         return self.operator(as_tensor(gcc, "gcc"))
 
 
+@overload
+def stgcf(gcc: torch.Tensor, grid: MapGrid, selection: Selection = ...) -> AcousticMaps[torch.Tensor]: ...
+
+@overload
+def stgcf(gcc: NumpyLike, grid: MapGrid, selection: Selection = ...) -> AcousticMaps[np.ndarray]: ...
+
+
 @returns_input_kind
-def stgcf(gcc: Any, grid: MapGrid, selection: Selection = STGCF) -> AcousticMaps:
+def stgcf(gcc: Any, grid: MapGrid, selection: Selection = STGCF) -> Any:
     """stGCF of the GCC of the last m1 audio frames (m1, P, width), oldest first, over a `MapGrid`.
 
     The `AcousticMaps` hold float64 maps (m2, ny, nx) in the GCC's kind, on its device."""
@@ -156,6 +169,19 @@ def stgcf(gcc: Any, grid: MapGrid, selection: Selection = STGCF) -> AcousticMaps
 # --- moving boxes: vgGCF --------------------------------------------------------------------------------
 
 
+@overload
+def vggcf(gcc: torch.Tensor, camera: Camera, setup: AcousticSetup, depths: Any, face_box: Any, search_box: Any,
+          selection: Selection = ..., step: float = ...) -> AcousticMaps[torch.Tensor]: ...
+
+@overload
+def vggcf(gcc: Any, camera: Camera, setup: AcousticSetup, depths: torch.Tensor, face_box: Any, search_box: Any,
+          selection: Selection = ..., step: float = ...) -> AcousticMaps[torch.Tensor]: ...
+
+@overload
+def vggcf(gcc: NumpyLike, camera: Camera, setup: AcousticSetup, depths: NumpyLike, face_box: Any, search_box: Any,
+          selection: Selection = ..., step: float = ...) -> AcousticMaps[np.ndarray]: ...
+
+
 @returns_input_kind
 def vggcf(
     gcc: Any,
@@ -166,7 +192,7 @@ def vggcf(
     search_box: Any,
     selection: Selection = VGGCF,
     step: float = 3.0,
-) -> AcousticMaps:
+) -> Any:
     """vgGCF of the GCC of the last m1 audio frames (m1, P, width), oldest first.
 
     The face box (x, y, w, h) pixels chooses the (t, k) on its grid at `depths`; the maps are then

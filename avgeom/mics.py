@@ -10,7 +10,10 @@ from ._convert import as_tensor
 
 
 def all_pairs(num_mics: int) -> torch.Tensor:
-    """Every pair (i, j), i < j, in lexicographic order: (P, 2) int64, P = M (M - 1) / 2."""
+    """Every pair (i, j), i < j, in lexicographic order: (P, 2) int64, P = M (M - 1) / 2.
+    >>> all_pairs(3).tolist()
+    [[0, 1], [0, 2], [1, 2]]
+    """
     if num_mics < 2:
         raise ValueError(f"num_mics: expected at least 2 microphones, got {num_mics}")
     return torch.combinations(torch.arange(num_mics), r=2)
@@ -21,6 +24,10 @@ def checked_pairs(pairs: Any, num_mics: int) -> torch.Tensor:
 
     The one pair check of the library: a ValueError names `pairs` for float, empty, out-of-range or
     (i, i) pairs (a mic paired with itself has no delay to measure).
+    >>> checked_pairs([[0, 0]], 4)
+    Traceback (most recent call last):
+    ...
+    ValueError: pairs: a pair (i, i) pairs a microphone with itself; expected two distinct mics
     """
     if pairs is None:
         return all_pairs(num_mics)

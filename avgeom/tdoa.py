@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
+import numpy as np
 import torch
 
 from ._checks import check_rate
-from ._convert import as_tensor, device_of, returns_input_kind
+from ._convert import NumpyLike, as_tensor, device_of, returns_input_kind
 from .mics import checked_pairs
 
 SPEED_OF_SOUND = 340.0
@@ -27,12 +28,27 @@ _CHUNK = 1 << 15
 """Points per block when building a lag table, to bound the (points, pairs) float64 temporaries."""
 
 
+@overload
+def tdoa(points: torch.Tensor, mic_positions: Any, pairs: Any = ..., c: float = ...) -> torch.Tensor: ...
+
+@overload
+def tdoa(points: Any, mic_positions: torch.Tensor, pairs: Any = ..., c: float = ...) -> torch.Tensor: ...
+
+@overload
+def tdoa(points: NumpyLike, mic_positions: NumpyLike, pairs: Any = ..., c: float = ...) -> np.ndarray: ...
+
+
 @returns_input_kind
-def tdoa(points: Any, mic_positions: Any, pairs: Any = None, c: float = SPEED_OF_SOUND) -> torch.Tensor:
+def tdoa(points: Any, mic_positions: Any, pairs: Any = None, c: float = SPEED_OF_SOUND) -> Any:
     """TDOA of sources at `points` (..., 3) for mic pairs (P, 2) -> (..., P) seconds.
 
     `mic_positions` (M, 3) metres; `pairs` defaults to all i < j. Differentiable with respect to both
     the points and the microphone positions (except at a microphone, where a distance has no gradient).
+    numpy in, numpy out; float32 stays float32; runs on the tensors' device:
+
+    >>> mics = np.array([[0.0, 0.0, 0.0], [0.34, 0.0, 0.0]])
+    >>> tdoa(np.array([[1.0, 0.0, 0.0]]), mics) * 1e3  # 0.34 m closer to mic 1: 1 ms
+    array([[1.]])
     """
     c = check_rate(c, "c")
     device = device_of(points, mic_positions)
@@ -70,6 +86,8 @@ def max_lag_samples(mic_positions: Any, fs: float, pairs: Any = None, c: float =
     """Largest |rint(tau * fs)| the geometry allows: ceil(max |m_i - m_j| * fs / c) samples at `fs` Hz.
 
     `pairs` defaults to all i < j. AV16.3 (1.0 m largest spacing, 16 kHz, 340 m/s): 48.
+    >>> max_lag_samples(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), 16000)
+    48
     """
     fs, c = check_rate(fs, "fs"), check_rate(c, "c")
     m = _check_mics(as_tensor(mic_positions, "mic_positions", torch.float64, torch.device("cpu")))
@@ -118,6 +136,9 @@ def lag_table(
 
     `max_lag` (lags at `lag_rate`) defaults to `max_lag_samples` at `lag_rate`; a smaller one raises if a
     lag exceeds it.
+    >>> t = lag_table(np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0], [0.34, 0.0, 0.0]]), 16000)
+    >>> t.lags, t.max_lag, t.index
+    (array([[16]]), 16, array([[32]]))
     """
     lag_rate, c = check_rate(lag_rate, "lag_rate"), check_rate(c, "c")
     device = device_of(points, mic_positions)
