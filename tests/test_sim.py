@@ -391,9 +391,9 @@ def test_espeak_voice_fills_the_spurts():
 def test_split_is_written_down():
     train, test = SPLITS["av16.3-sim:train"], SPLITS["av16.3-sim:test"]
     assert len(train) == 12 and len(test) == 6
-    assert not {s for _, s, _ in train} & {s for _, s, _ in test}
-    assert all(name in SCENARIOS and 8 <= d <= 20 for name, _, d in train + test)
-    assert {name for name, _, _ in test} >= {"sot-sit", "sot-walk", "mot-cross", "mot-occlude", "mot-three"}
+    assert not {s.seed for s in train} & {s.seed for s in test}
+    assert all(s.scenario in SCENARIOS and 8 <= s.duration <= 20 and not s.conditions for s in train + test)
+    assert {s.scenario for s in test} >= {"sot-sit", "sot-walk", "mot-cross", "mot-occlude", "mot-three"}
 
 
 @pytest.mark.slow

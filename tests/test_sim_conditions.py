@@ -317,6 +317,15 @@ def test_robust_split_covers_every_condition():
     assert len(seeds) == len(set(seeds)), "every scene of every split has its own seed"
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("part", ["av16.3-sim:robust", "av16.3-sim:robust-train"])
+def test_every_robust_scene_shows_its_condition(part):
+    for spec in SPLITS[part]:
+        scene = make_scene(spec.scenario, spec.seed, spec.duration, conditions=spec.conditions)
+        labels = _labelled(scene)[2]
+        assert set(labels.conditions) == set(scene.conditions), f"{spec}: some condition labels no frame"
+
+
 def test_cli_lists_and_applies_conditions(tmp_path, capsys):
     parser = argparse.ArgumentParser(prog="stnet")
     add_simulate_parser(parser.add_subparsers())
