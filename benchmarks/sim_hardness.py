@@ -5,8 +5,10 @@ For each condition, one scene of it (the `av16.3-sim:robust` test scene of that 
 on every camera: OpenCV's CSRT for vision conditions, the audio-only stGCF peak (`ao`) for audio ones.
 The error of every (frame, person) with ground truth is pooled inside the condition's labelled frames
 (phases "on" and "after") and outside every label of that modality; `reverb`, which holds throughout,
-is compared with the same scene without it. Targets (issue): CSRT's MAE inside >= 3x outside or its
-ACC 30 points lower; the stGCF's MAE inside >= 2x outside. Prints a table; --json writes the rows.
+is compared with the same scene without it. In a preset's scene (`meeting`) each of its conditions is
+measured inside its own labels against the frames without labels of its modality. Targets (issue):
+CSRT's MAE inside >= 3x outside or its ACC 30 points lower; the stGCF's MAE inside >= 2x outside.
+Prints a table; --json writes the rows.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from stnet.data import read_av163_sequence
 from stnet.evaluate import estimates, ground_truth, run_method
 from stnet.sim import read_conditions, simulate
-from stnet.sim.conditions import CONDITIONS
+from stnet.sim.conditions import CONDITIONS, condition_names
 from stnet.sim.splits import ROBUST_TEST, scene_name
 
 
@@ -45,14 +47,17 @@ def pooled(err: np.ndarray, half: np.ndarray, mask: np.ndarray) -> tuple[float, 
     return float(np.nanmean(e)), 100.0 * float(ok.mean()), int(has.sum())
 
 
-def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cameras: list[str] | None = None) -> dict:
+def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cameras: list[str] | None = None,
+            scene: str | None = None) -> dict:
+    """The row of condition `name` in the scene of `scene` (a condition or preset; default `name`)."""
     condition = CONDITIONS[name]
     method = "csrt" if condition.modality == "vision" else "ao"
-    folder = out / f"{scene_name(scenario, seed)}-{name}"
+    folder = out / f"{scene_name(scenario, seed)}-{scene or name}"
     if not folder.is_dir():
-        simulate(scenario, seed, out, duration, name=folder.name, conditions=[name], progress=False, cameras=cameras)
+        simulate(scenario, seed, out, duration, name=folder.name, conditions=[scene or name], progress=False,
+                 cameras=cameras)
     twin = None
-    if name == "reverb":
+    if name == "reverb" and scene is None:
         twin = out / scene_name(scenario, seed)
         if not twin.is_dir():
             simulate(scenario, seed, out, duration, progress=False, cameras=cameras)
@@ -74,7 +79,8 @@ def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cam
             _, err2, half2 = errors(read_av163_sequence(twin), cam, method)
             outside[0].append(err2.ravel())
             outside[1].append(half2.ravel())
-    row = {"condition": name, "modality": condition.modality, "scene": f"{scenario}/{seed}", "method": method}
+    where = f"{scenario}/{seed}" + (f" {scene}" if scene else "")
+    row = {"condition": name, "modality": condition.modality, "scene": where, "method": method}
     for key, (e, h, _) in (("in", inside), ("out", outside)):
         e, h = np.concatenate(e), np.concatenate(h)
         row[f"mae_{key}_px"], row[f"acc_{key}"], row[f"n_{key}"] = pooled(e, h, np.ones(e.shape, bool))
@@ -98,12 +104,17 @@ def main() -> int:
     rows = []
     print(f"{'condition':18s}{'scene':24s}{'method':7s}{'MAE in':>8s}{'MAE out':>8s}{'ratio':>7s}"
           f"{'ACC in':>8s}{'ACC out':>8s}{'n in':>7s}{'n out':>7s}  met")
+    jobs = []
     for scenario, seed, duration, conditions in ROBUST_TEST:
-        if len(conditions) != 1 or conditions[0] not in wanted:
-            continue
+        (label,) = conditions
+        if label in CONDITIONS:  # one condition; a preset: each of its conditions that has an outside
+            jobs += [(label, scenario, seed, duration, None)] if label in wanted else []
+        elif label in wanted or not args.conditions:
+            jobs += [(c, scenario, seed, duration, label) for c in condition_names(label) if c != "reverb"]
+    for name, scenario, seed, duration, scene in jobs:
         start = time.perf_counter()
-        r = measure(conditions[0], args.scenario or scenario, seed + args.seed_offset, duration, args.out,
-                    args.cameras.split(",") if args.cameras else None)
+        r = measure(name, args.scenario or scenario, seed + args.seed_offset, duration, args.out,
+                    args.cameras.split(",") if args.cameras else None, scene)
         rows.append(r)
         print(f"{r['condition']:18s}{r['scene']:24s}{r['method']:7s}{r['mae_in_px']:8.1f}{r['mae_out_px']:8.1f}"
               f"{r['mae_ratio']:7.1f}{r['acc_in']:8.1f}{r['acc_out']:8.1f}{r['n_in']:7d}{r['n_out']:7d}  "
