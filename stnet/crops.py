@@ -1,6 +1,7 @@
 """Search crops and templates cut from video frames, with the frame's mean colour outside the image.
 
-One integer origin per crop (reference bugs B11/B12 fixed): the crop of size S at centre c covers image
+One integer origin per crop, for the pixels and for positions (the reference code mixed float and rounded
+origins; docs/decisions.md, B11, B12): the crop of size S at centre c covers image
 pixels [o, o + S) with o = floor(c - S/2 + 0.5), and a position p in crop pixels is p + o in the image.
 """
 
@@ -13,6 +14,9 @@ import numpy as np
 
 SEARCH_SIZE = 120
 TEMPLATE_SIZE = 127
+
+ImageBox = tuple[float, float, float, float]
+"""A box in an image, (x, y, w, h) pixels: top-left corner (0-based), width, height."""
 
 
 def crop_origin(centre: tuple[float, float], size: int) -> tuple[int, int]:
@@ -47,7 +51,7 @@ def search_crop(image: np.ndarray, centre: tuple[float, float], size: int = SEAR
     return cut(image, origin, size), origin
 
 
-def template(image: np.ndarray, box: tuple[float, float, float, float], size: int = TEMPLATE_SIZE,
+def template(image: np.ndarray, box: ImageBox, size: int = TEMPLATE_SIZE,
              context: float = 1.0) -> np.ndarray:
     """The target template: the square of side context x max(w, h) centred on `box` (x, y, w, h),
     mean-colour padded, resized bilinearly to (size, size, 3). context = 1: no margin (the reference);

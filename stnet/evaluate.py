@@ -1,33 +1,30 @@
-"""`stnet eval`: every method x sequence x camera, the paper's metrics, a table like the paper's.
+"""The evaluation protocol of `stnet eval`: every method x sequence x camera, the paper's metrics, a
+table like the paper's.
 
-Ground truth per (sequence, camera): the 2D position is the face-box centre (the reference's 2D GT, D18) on
-frames where the person is visible; 3D is the mouth. Each method starts from each person's first
-ground-truth face box. Methods: `stnet` (the tracker), `vo` (visual branch alone), `ao` (full-image stGCF
-peak, one estimate per frame, shared by every person), `gcf` (plain GCF peak on a 10 cm lattice over the
-room, projected into the camera; also shared), `csrt` (OpenCV's CSRT). Sequences with one person go to
-the SOT table (2D MAE px, 3D MAE m, ACC: the share of frames whose error is at most half the face-box
-diagonal), the others to the MOT table (MAE, MOTA, MOTP with the gate diag/15; MOTA by the standard
-CLEAR rule, and in the JSON also by the paper's identity-fixed rule where one estimate exists per person).
+Ground truth per (sequence, camera): the 2D position is the face-box centre (the reference code's 2D
+ground truth, on which the paper's numbers were computed: docs/decisions.md, D18) on frames where the
+person is visible; 3D is the mouth. Each method starts from each person's first ground-truth face box.
+Methods: `stnet` (the tracker), `vo` (visual branch alone), `ao` (full-image stGCF peak, one estimate
+per frame, shared by every person), `gcf` (plain GCF peak on a 10 cm lattice over the room, projected
+into the camera; also shared), `csrt` (OpenCV's CSRT). Sequences with one person go to the SOT table (2D
+MAE px, 3D MAE m, ACC: the share of frames whose error is at most half the face-box diagonal), the
+others to the MOT table (MAE, MOTA, MOTP with the gate diag/15; MOTA by the standard CLEAR rule, and in
+the JSON also by the paper's identity-fixed rule where one estimate exists per person).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-from collections.abc import Callable
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
 
 from .baselines import track_csrt, track_gcf3d, track_stgcf, track_visual
-from .data.sequence import Sequence
+from .data import Sequence, default_depths
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
-from .track_cli import add_tracker_options, load_model, tracker_config
-from .tracker import TrackerConfig, default_depths, initial_boxes, track_sequence
+from .tracker import TrackerConfig, initial_boxes, track_sequence
 from .tracks import Track
 
 METHODS = ("stnet", "vo", "ao", "gcf", "csrt")
@@ -160,35 +157,3 @@ def _mean(values: list[float]) -> float:
 
 def _fmt(v: float | None) -> str:
     return "–" if v is None or not math.isfinite(v) else f"{v:.3f}" if abs(v) < 1 else f"{v:.2f}"
-
-
-def add_parser(sub: argparse._SubParsersAction, resolve_split: Callable[[str], list[Sequence]]) -> None:
-    p = sub.add_parser("eval", help="evaluate every method on a split (tables like the paper's)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--split", default="av16.3-sim:test", help="split name (default: av16.3-sim:test)")
-    p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
-    p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
-    p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
-    add_tracker_options(p)
-    p.add_argument("--out", type=Path, required=True, help="output folder for results.md and results.json")
-    p.add_argument("--json", action="store_true", help="print the rows as JSON")
-    p.set_defaults(run=lambda args: run(args, resolve_split))
-
-
-def run(args: argparse.Namespace, resolve_split: Callable[[str], list[Sequence]]) -> dict:
-    methods = tuple(m for m in args.methods.split(",") if m)
-    unknown = set(methods) - set(METHODS)
-    if unknown:
-        raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
-    model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
-    config = tracker_config(args)
-    rows = evaluate(resolve_split(args.split), model, args.cameras.split(",") if args.cameras else None, methods,
-                    config=config)
-    args.out.mkdir(parents=True, exist_ok=True)
-    md = (f"# {args.split}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
-          f"{config.update_reset}\n\n" + tables(rows))
-    (args.out / "results.md").write_text(md + "\n")
-    (args.out / "results.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
-    if not args.json:
-        print(md)
-    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}

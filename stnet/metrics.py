@@ -3,7 +3,7 @@
 Tracks are arrays (T, K, D): T frames, K targets, D = 2 (pixels) or 3 (metres), NaN where a target has
 no ground truth (absent, out of view) or a tracker has no estimate.
 
-Two MOT counting rules (stnet reference notes §8):
+Two MOT counting rules (the reference code has none; docs/decisions.md, D20):
 - `"clear"` (default): standard CLEAR-MOT. Per frame, each target keeps the estimate it was last matched
   to (in any earlier frame) while that estimate is present and within the gate; the remaining targets
   and estimates are matched by Hungarian assignment on the Euclidean distance within the gate; an

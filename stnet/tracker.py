@@ -27,21 +27,14 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from avgeom import Rig
+from avgeom import VGGCF, AcousticSetup, GCCStream, Rig, Selection, vggcf
 from avgeom.framing import Framing
-from avgeom.maps import VGGCF, AcousticSetup, GCCStream, Selection, av163_depths, vggcf
 
-from .crops import search_crop, template
-from .data.sequence import AudioSource, Sequence
+from .crops import ImageBox, search_crop, template
+from .data import AudioSource, Sequence, default_depths
 from .model import STNet
 from .model.stnet import TemplateFeatures
 from .tracks import Track
-
-GRID_STEP = 3.0
-"""Spacing of the vgGCF grids, pixels (the paper's 3 px: a 120 px crop gives 40 x 40 maps)."""
-
-Box = tuple[float, float, float, float]
-"""(x, y, w, h) pixels: top-left corner, width, height."""
 
 
 @dataclass(frozen=True)
@@ -49,12 +42,14 @@ class TrackerConfig:
     """Switches of the tracker (the model's own, such as theta_v, stay in its `STNetConfig`).
 
     theta1, theta2: update the template when q >= theta1, reset it when q <= theta2 (paper AV16.3: 0.98,
-    0.94; CAV3D 0.985, 0.945; reference code 0.985, 0.94). update_reset: "auto" applies them when more
-    than one speaker is tracked (MOT) and not for a single one (SOT), as the paper; "on", "off" force it.
-    reset_moves_output: a reset also reports o_t as the current position (the reference code, D14).
-    m1: audio frames of history; rule, penalty, depth_rule: the vgGCF selection (`avgeom.maps.Selection`;
-    m2 is the model's gcf_maps). z_offset_m: added to the world z of every 3D estimate (D13: -0.1 for
-    AV16.3's mouth ground truth). margin_px: positions are clamped to the image enlarged by this margin.
+    0.94; CAV3D 0.985, 0.945; reference code 0.985, 0.94; docs/decisions.md, D2). update_reset: "auto"
+    applies them when more than one speaker is tracked (MOT) and not for a single one (SOT), as the
+    paper; "on", "off" force it. reset_moves_output: a reset also reports o_t as the current position
+    (the reference code; the paper only moves the next crop: docs/decisions.md, D14). m1: audio frames of
+    history; rule, penalty, depth_rule: the vgGCF selection (`avgeom.Selection`; m2 is the model's
+    gcf_maps). z_offset_m: added to the world z of every 3D estimate (the reference code's -0.1 against
+    AV16.3's mouth ground truth; docs/decisions.md, D13). margin_px: positions are clamped to the image
+    enlarged by this margin.
     audio_lead_s: how far audio may be pushed ahead of the video before its oldest frames are dropped.
     """
 
@@ -136,14 +131,12 @@ class StreamingTracker:
         self.audio = GCCStream(setup, framing, history=self.config.m1 + lead)
         c = model.config
         self.selection = Selection(c.gcf_maps, self.config.rule, self.config.penalty, self.config.depth_rule)
-        if math.floor(c.crop_size / GRID_STEP) != c.gcf_size:
-            raise ValueError(f"model: a {c.crop_size} px crop gives {math.floor(c.crop_size / GRID_STEP)} grid points "
-                             f"per axis at {GRID_STEP} px, the model expects gcf_size = {c.gcf_size}")
+        self.grid_step = c.gcf_grid_step()
         self.speakers: dict[str, _Speaker] = {}
         self.last_image: np.ndarray | None = None
 
     # --- input -------------------------------------------------------------------------------------------
-    def add_speaker(self, speaker: str, image: np.ndarray, box: Box) -> None:
+    def add_speaker(self, speaker: str, image: np.ndarray, box: ImageBox) -> None:
         """Start tracking `speaker` from the face `box` (x, y, w, h) px in `image` (H, W, 3) RGB; the box may
         lie partly outside the image. The first estimate comes with the next `push_frame`."""
         if speaker in self.speakers:
@@ -161,7 +154,7 @@ class StreamingTracker:
 
     def push_audio(self, samples: Any) -> int:
         """Append audio samples (M, S) float; returns the number of audio frames they completed."""
-        return self.audio.push(samples)
+        return self.audio.push(torch.as_tensor(samples))
 
     def push_frame(self, image: np.ndarray | None, t: float) -> list[Estimate]:
         """Track every speaker in the video frame `image` (H, W, 3) RGB taken at `t` seconds (audio clock).
@@ -192,7 +185,7 @@ class StreamingTracker:
                     for i, s in enumerate(ids)]
 
     # --- one speaker's result ----------------------------------------------------------------------------
-    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: Box | None, depth: float,
+    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, depth: float,
                 quality: float, tags: list[str]) -> Estimate:
         """Clamp, apply the template rule, back-project: the speaker's `Estimate` for this frame."""
         state = self.speakers[speaker]
@@ -245,10 +238,10 @@ class StreamingTracker:
             gcc[have] = s.frames(wanted[have]).double()
         return gcc, bool(have.all())
 
-    def _vggcf(self, gcc: Tensor, face: Box | None, origin: Tensor) -> Any:
+    def _vggcf(self, gcc: Tensor, face: ImageBox | None, origin: Tensor) -> Any:
         size = self.model.config.crop_size
         search = (float(origin[0]), float(origin[1]), float(size), float(size))
-        return vggcf(gcc, self.camera, self.audio.setup, self.depths, face, search, self.selection, GRID_STEP)
+        return vggcf(gcc, self.camera, self.audio.setup, self.depths, face, search, self.selection, self.grid_step)
 
     def _template_image(self, image: np.ndarray, centre: tuple[float, float], side: float) -> np.ndarray:
         """The template (T, T, 3) of a target of side `side` px at `centre`, with the model's context."""
@@ -280,8 +273,7 @@ def _inference(model: STNet) -> Any:
     return model.inference() if model.training else torch.inference_mode()
 
 
-
-def _face(observation: Any, origin: Tensor) -> Box | None:
+def _face(observation: Any, origin: Tensor) -> ImageBox | None:
     """O_t as an image box (x, y, b, b) px centred on o_t, or None."""
     if observation is None:
         return None
@@ -293,20 +285,7 @@ def _face(observation: Any, origin: Tensor) -> Box | None:
 # --- whole sequences -----------------------------------------------------------------------------------
 
 
-def default_depths(sequence: Sequence, cam: str) -> Tensor:
-    """The reference's depth list for an AV16.3 sequence; other AV16.3-rig sequences (e.g. simulated) get
-    seq24's (B17). Other rigs: raise, asking for `depths`."""
-    for name in (sequence.name, "seq24"):
-        try:
-            return av163_depths(name, cam)
-        except ValueError:
-            if not sequence.rig.name.lower().startswith("av16.3"):
-                break
-    raise ValueError(f"depths: no default depth list for {sequence.name!r} {cam!r} on rig {sequence.rig.name!r}; "
-                     "pass depths (metres, camera frame)")
-
-
-def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, Box]]:
+def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, ImageBox]]:
     """Each person's first ground-truth face box on `cam` on a frame where the person is visible:
     {person: (frame index, (x, y, w, h))}."""
     boxes = {}
@@ -321,7 +300,7 @@ def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, Box]]:
     return boxes
 
 
-def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mapping[str, Box] | None = None,
+def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mapping[str, ImageBox] | None = None,
                    depths: Any = None, config: TrackerConfig | None = None, progress: bool = True) -> list[Track]:
     """Track the speakers of `sequence` on camera `cam`: one `Track` per speaker, from its first frame on.
 

@@ -2,7 +2,7 @@
 
 CSV columns: frame, time, speaker, u, v, x, y, z, quality, state (one row per frame and speaker; pixels
 0-based, world metres, empty cells where a value does not exist, e.g. no 3D for an image-only method).
-Files are written to a temporary name and renamed, so an interrupted run never leaves a partial file.
+Files are written atomically (`stnet.atomic`), so an interrupted run never leaves a partial file.
 """
 
 from __future__ import annotations
@@ -10,12 +10,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_path, write_text
 
 COLUMNS = ["frame", "time", "speaker", "u", "v", "x", "y", "z", "quality", "state"]
 
@@ -54,15 +55,13 @@ def _cell(v: float) -> str:
 
 def write_csv(tracks: Iterable[Track], path: str | Path) -> Path:
     path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    with tmp.open("w", newline="") as f:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
         for tr in tracks:
             for i in range(len(tr.frames)):
                 w.writerow([int(tr.frames[i]), f"{tr.times[i]:.4f}", tr.speaker, *map(_cell, tr.uv[i]),
                             *map(_cell, tr.xyz[i]), _cell(tr.quality[i]), tr.state[i]])
-    os.replace(tmp, path)
     return path
 
 
@@ -99,8 +98,4 @@ def write_json(tracks: Iterable[Track], path: str | Path, **meta: object) -> Pat
     doc = {"meta": meta, "tracks": [
         {"speaker": t.speaker, "frames": t.frames.tolist(), "times": clean(t.times), "uv": clean(t.uv),
          "xyz": clean(t.xyz), "quality": clean(t.quality), "state": t.state} for t in tracks]}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(doc, default=str) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text(path, json.dumps(doc, default=str) + "\n")

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from stnet.cli import main
+from stnet.commands import main
 
 
 def test_help_lists_commands(capsys):
@@ -94,17 +94,17 @@ def test_track_command_keeps_going_and_says_what_it_did(tmp_path, rig, capsys):
 
 
 def test_track_command_writes_nothing_when_it_fails(tmp_path, rig, monkeypatch):
-    import stnet.track_cli
+    from stnet.commands import track
 
     folder, weights = stored_blobs(tmp_path, rig, frames=4)
 
     def broken_plot(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(stnet.track_cli, "plot_tracks", broken_plot)
+    monkeypatch.setattr(track, "plot_tracks", broken_plot)
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="disk full"):
-        stnet.track_cli.run(stnet.track_cli.argparse.Namespace(
+        track.run(track.argparse.Namespace(
             sequence=str(folder), camera="cam1", init=[], weights=weights, theta1=0.98, theta2=0.94,
             update_reset="auto", out=out, video=False, json=True))
     assert list(out.iterdir()) == []  # neither the CSV and JSON written before the plot nor a temporary folder

@@ -133,7 +133,7 @@ def test_lite_batch_and_training_mode_batch_one(lite: STNet) -> None:
     with lite.inference():
         assert lite(template, crop, gcf).position.shape == (3, 2)
     lite.train()
-    out = lite(template[:1], crop[:1], gcf[:1])  # B14: no squeeze at B = 1
+    out = lite(template[:1], crop[:1], gcf[:1])  # no squeeze at batch size 1 (docs/decisions.md, B14)
     assert out.position.shape == (1, 2) and out.quality.shape == (1,)
 
 

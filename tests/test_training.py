@@ -184,7 +184,7 @@ def test_stnet_loss_decreases(data: tuple[Subset, Subset], tmp_path: Path) -> No
 def test_pipeline_and_cli(tmp_path: Path) -> None:
     from argparse import ArgumentParser
 
-    from stnet.training.cli import add_train_parser
+    from stnet.commands import train as train_command
 
     seq = BlobSequence("blob-c", frames=10)
     summary = train(["stnet", "gcfnet"], [seq], TINY, tmp_path / "run", settings={"epochs": 1, "batch": 2},
@@ -192,7 +192,7 @@ def test_pipeline_and_cli(tmp_path: Path) -> None:
     assert list(summary["stages"]) == ["gcfnet", "stnet"]
     assert summary["stages"]["stnet"]["init"] == {"gcfnet": str(tmp_path / "run" / "gcfnet" / "best.safetensors")}
     ap = ArgumentParser()
-    add_train_parser(ap.add_subparsers())
+    train_command.add_parser(ap.add_subparsers())
     assert "--stage" in ap._subparsers._group_actions[0].choices["train"].format_help()
     args = ap.parse_args(["train", "--data", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")])
     with pytest.raises(FileNotFoundError, match="not a sequence folder"):
@@ -206,10 +206,10 @@ def test_bad_inputs(tmp_path: Path) -> None:
         train(["stnet"], [], TINY, tmp_path)
     empty = tmp_path / "empty"
     empty.mkdir()
-    from stnet.training.cli import resolve_data
+    from stnet.commands.train import resolve_data
 
     with pytest.raises(Exception, match="empty"):
-        resolve_data([str(empty)], None)
+        resolve_data([str(empty)])
     with pytest.raises(ValueError, match="both must be non-empty"):
         train_stage("stnet", build_task("stnet", TINY, DEFAULTS["stnet"]), [], [], tmp_path / "o", DEFAULTS["stnet"])
 

@@ -3,7 +3,8 @@
 from .av163 import read_av163_sequence, write_av163_sequence
 from .cav3d import read_cav3d_sequence
 from .files import DataFormatError, MissingFilesError
-from .sequence import AudioSource, GroundTruth, Sequence, StoredSequence
+from .media import AudioSource
+from .sequence import GroundTruth, Sequence, StoredSequence, default_depths
 
 __all__ = [
     "AudioSource",
@@ -12,6 +13,7 @@ __all__ = [
     "MissingFilesError",
     "Sequence",
     "StoredSequence",
+    "default_depths",
     "read_av163_sequence",
     "read_cav3d_sequence",
     "write_av163_sequence",

@@ -1,4 +1,4 @@
-"""Helpers shared by the dataset readers and writers: errors, file look-up, text tables, atomic output.
+"""Helpers shared by the dataset readers and writers: errors, file look-up, text tables.
 
 Numbers that a format stores 1-based are shifted by exactly one in decimal arithmetic (`shift_decimal`),
 so that writing a float and reading it back gives the same float, bit for bit.
@@ -6,12 +6,8 @@ so that writing a float and reading it back gives the same float, bit for bit.
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
-import tempfile
 from collections.abc import Iterator
-from contextlib import contextmanager
 from decimal import Context, Decimal, InvalidOperation
 from pathlib import Path
 
@@ -123,22 +119,3 @@ def number(path: Path, line: int, field: str, text: str, kind: type = float, del
     except ValueError:
         raise DataFormatError(path, f"{field}: expected {'an integer' if kind is int else 'a number'}, "
                               f"got {text!r}", line) from None
-
-
-@contextmanager
-def atomic_folder(target: Path, overwrite: bool = False) -> Iterator[Path]:
-    """A temporary folder beside `target` that becomes `target` when the block succeeds; removed on
-    failure, so no half-written output is left behind."""
-    if target.exists() and not overwrite:
-        raise FileExistsError(f"{target}: already exists (pass overwrite=True to replace it)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    tmp.chmod(0o755)
-    try:
-        yield tmp
-        if target.exists():
-            shutil.rmtree(target)
-        os.replace(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

@@ -1,4 +1,5 @@
-"""Audio and video on disk, read lazily: wav channels, image folders and video files.
+"""Audio and video sources, read lazily (wav channels, audio in memory, image folders, video files), and
+their writers.
 
 Audio is float32 in [-1, 1). 16-bit PCM is written as ``clip(rint(32768 x), -32768, 32767)`` and read
 as ``int / 32768``, so a signal of multiples of 1/32768 survives a round trip exactly (libsndfile's own
@@ -16,10 +17,33 @@ import numpy as np
 import soundfile as sf
 
 from .files import DataFormatError
-from .sequence import AudioSource
 
 PCM16_SCALE = 32768.0
 """16-bit PCM full scale: sample value = round(x * 32768)."""
+
+
+class AudioSource(ABC):
+    """Multichannel audio read lazily: float32 (channels, samples) in [-1, 1]."""
+
+    fs: int
+    num_channels: int
+    num_samples: int
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        """Samples [start, stop) of every channel, (channels, stop - start) float32; zeros outside the
+        recording (before 0 or after the end), so callers may ask for any window."""
+        start, stop = int(start), int(stop)
+        if stop < start:
+            raise ValueError(f"read: expected start <= stop, got {start}, {stop}")
+        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
+        lo, hi = max(start, 0), min(stop, self.num_samples)
+        if lo < hi:
+            out[:, lo - start:hi - start] = self._read_inside(lo, hi)
+        return out
+
+    @abstractmethod
+    def _read_inside(self, start: int, stop: int) -> np.ndarray:
+        """Samples [start, stop), 0 <= start < stop <= num_samples: (channels, stop - start) float32."""
 
 
 class WavAudio(AudioSource):
@@ -57,6 +81,20 @@ class WavAudio(AudioSource):
             out[row:row + channels] = data.T
             row += channels
         return out
+
+
+class ArrayAudio(AudioSource):
+    """Audio held in memory, (channels, samples) float32, with the `AudioSource` window semantics."""
+
+    def __init__(self, samples: np.ndarray, fs: int) -> None:
+        x = np.asarray(samples, dtype=np.float32)
+        if x.ndim != 2:
+            raise ValueError(f"samples: expected shape (channels, samples), got {x.shape}")
+        self.samples, self.fs = x, int(fs)
+        self.num_channels, self.num_samples = x.shape
+
+    def _read_inside(self, start: int, stop: int) -> np.ndarray:
+        return self.samples[:, start:stop]
 
 
 def quantize_pcm16(x: np.ndarray, name: str = "audio") -> np.ndarray:
@@ -187,17 +225,3 @@ def write_video_file(path: Path, frames: Iterable[np.ndarray], fps: float, size:
     finally:
         writer.release()
     return count
-
-
-class ArrayAudio(AudioSource):
-    """Audio held in memory, (channels, samples) float32, with the `AudioSource` window semantics."""
-
-    def __init__(self, samples: np.ndarray, fs: int) -> None:
-        x = np.asarray(samples, dtype=np.float32)
-        if x.ndim != 2:
-            raise ValueError(f"samples: expected shape (channels, samples), got {x.shape}")
-        self.samples, self.fs = x, int(fs)
-        self.num_channels, self.num_samples = x.shape
-
-    def _read_inside(self, start: int, stop: int) -> np.ndarray:
-        return self.samples[:, start:stop]

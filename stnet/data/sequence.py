@@ -11,14 +11,13 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
+from torch import Tensor
 
 from avgeom import Rig
 
-if TYPE_CHECKING:
-    from .media import FrameSource
+from .media import AudioSource, FrameSource
 
 
 @dataclass
@@ -37,30 +36,6 @@ class GroundTruth:
         for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
                 raise ValueError(f"GroundTruth.{name}: expected shape {shape}, got {np.shape(getattr(self, name))}")
-
-
-class AudioSource(ABC):
-    """Multichannel audio read lazily: float32 (channels, samples) in [-1, 1]."""
-
-    fs: int
-    num_channels: int
-    num_samples: int
-
-    def read(self, start: int, stop: int) -> np.ndarray:
-        """Samples [start, stop) of every channel, (channels, stop - start) float32; zeros outside the
-        recording (before 0 or after the end), so callers may ask for any window."""
-        start, stop = int(start), int(stop)
-        if stop < start:
-            raise ValueError(f"read: expected start <= stop, got {start}, {stop}")
-        out = np.zeros((self.num_channels, stop - start), dtype=np.float32)
-        lo, hi = max(start, 0), min(stop, self.num_samples)
-        if lo < hi:
-            out[:, lo - start:hi - start] = self._read_inside(lo, hi)
-        return out
-
-    @abstractmethod
-    def _read_inside(self, start: int, stop: int) -> np.ndarray:
-        """Samples [start, stop), 0 <= start < stop <= num_samples: (channels, stop - start) float32."""
 
 
 class Sequence(ABC):
@@ -158,3 +133,10 @@ class StoredSequence(Sequence):
         frames = ", ".join(f"{cam}: {len(t)}" for cam, t in self._times.items())
         return (f"{type(self).__name__}({self.name!r}, frames {{{frames}}}, audio {self.audio.num_channels} ch "
                 f"x {self.audio.num_samples} at {self.audio.fs} Hz)")
+
+
+def default_depths(sequence: Sequence, cam: str) -> Tensor:
+    """The rig's depth list (D,) metres for the sequence and camera (`avgeom.Rig.depths`: AV16.3's
+    per-sequence lists; other AV16.3-rig sequences, e.g. simulated, get seq24's). A rig without depth
+    lists: raise, asking for `depths`."""
+    return sequence.rig.depths(sequence.name, cam)

@@ -22,7 +22,8 @@ from avgeom.gcc import gcc_phat
 from avgeom.gcf import GCFOperator
 from avgeom.tdoa import SPEED_OF_SOUND, lag_table, max_lag_samples
 
-from .sequence import AudioSource, Sequence
+from .media import AudioSource
+from .sequence import Sequence
 
 _BLOCK = 256
 """Analysis frames per GCC block, bounding the (frames, pairs, lags) temporaries."""
@@ -67,7 +68,7 @@ def estimate_av_offset(
     audio, mics = sequence.audio, sequence.rig.mics
     framing = Framing.from_seconds(audio.fs, window_s, step_s)
     pairs = mics.pairs
-    max_lag = min(max_lag_samples(mics.positions, pairs, audio.fs, c), framing.length - 1)
+    max_lag = min(max_lag_samples(mics.positions, audio.fs, pairs, c), framing.length - 1)
     lags = lag_table(np.nan_to_num(points), mics.positions, audio.fs, pairs, c, max_lag)
     operator = GCFOperator(lags, 2 * max_lag + 1, encoding="rows")
 

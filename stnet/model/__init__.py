@@ -5,14 +5,24 @@ implements.
 """
 
 from .audio import GCFNet
-from .checkpoint import CheckpointError, load_checkpoint, load_weights, read_checkpoint, save_checkpoint
-from .config import STNetConfig
+from .checkpoint import (
+    SHIPPED_WEIGHTS,
+    CheckpointError,
+    load_checkpoint,
+    load_model,
+    load_weights,
+    read_checkpoint,
+    save_checkpoint,
+)
+from .config import GRID_STEP, STNetConfig
 from .losses import STNetLoss, gcf_pseudo_label, qam_label, stnet_loss
 from .presets import PRESETS, get_preset
 from .stnet import Observation, STNet, STNetOutput, TemplateFeatures, VisualObservation
 
 __all__ = [
+    "GRID_STEP",
     "PRESETS",
+    "SHIPPED_WEIGHTS",
     "CheckpointError",
     "GCFNet",
     "Observation",
@@ -25,6 +35,7 @@ __all__ = [
     "gcf_pseudo_label",
     "get_preset",
     "load_checkpoint",
+    "load_model",
     "load_weights",
     "qam_label",
     "read_checkpoint",

@@ -59,8 +59,9 @@ def _per_location(head: nn.Module, x: Tensor) -> Tensor:
 
 
 class AudioBranch(nn.Module):
-    """STNet's audio embedding f^a (B, C, n, n): the backbone, then (D4, ``audio_head = "fc"``) one
-    Linear(C, C) with bias + ReLU at every location, or (``"none"``) the backbone output itself."""
+    """STNet's audio embedding f^a (B, C, n, n): the backbone, then (``audio_head = "fc"``, the reference
+    code's, compatible with its weights; docs/decisions.md, D4) one Linear(C, C) with bias + ReLU at every
+    location, or (``"none"``, the paper's text) the backbone output itself."""
 
     def __init__(self, config: STNetConfig) -> None:
         super().__init__()
@@ -76,7 +77,7 @@ class AudioBranch(nn.Module):
 class GCFNet(nn.Module):
     """GCFNet, the audio pre-training network: backbone, a token-wise MLP, mean over channels.
 
-    ``config.gcf_head`` (D5): "mlp3" = Linear C -> C -> C/2 -> C, ReLU after each, no biases (the
+    ``config.gcf_head`` (docs/decisions.md, D5): "mlp3" = Linear C -> C -> C/2 -> C, ReLU after each, no biases (the
     paper's three hidden layers, the reference's GCFnet.py); "fc" = STNet's own audio head (what the
     released GCFNet weights hold). Output: the activation map f^z (B, n, n), trained against
     `stnet.model.losses.gcf_pseudo_label` on `backbone.cell_centers()`. Transfer to STNet with

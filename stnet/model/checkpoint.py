@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 from torch import Tensor
 
+from ..atomic import atomic_path
 from .audio import GCFNet
 from .config import STNetConfig
 from .stnet import STNet
@@ -54,14 +54,8 @@ def save_checkpoint(model: STNet | GCFNet, path: str | os.PathLike[str], *,
         "sha256": _digest(tensors),
         "metadata": dict(metadata or {}),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         save_file(tensors, tmp, metadata={"stnet": json.dumps(header)})
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -109,6 +103,20 @@ def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
     model = model_type(_stored_config(header, path, overrides))
     _load_state(model, tensors, path)
     return model.eval()
+
+
+SHIPPED_WEIGHTS = Path(__file__).parent.parent / "weights" / "stnet-lite.safetensors"
+"""The stnet-lite weights shipped with the package (``stnet/weights/README.md`` says how they were made)."""
+
+
+def load_model(weights: str | os.PathLike[str] | None = None) -> STNet:
+    """The STNet of the checkpoint `weights`, or of the shipped weights when None (see `load_checkpoint`)."""
+    path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
+    if not path.is_file():
+        raise FileNotFoundError(f"weights: {path} does not exist" + (
+            "; this install ships no trained weights yet: train some with `stnet train` and pass --weights"
+            if weights is None else ""))
+    return load_checkpoint(path)  # type: ignore[return-value]
 
 
 def _stored_config(header: dict, path: str | os.PathLike[str], overrides: dict | None = None) -> STNetConfig:

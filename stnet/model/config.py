@@ -7,6 +7,7 @@ A configuration is plain data (numbers, strings, tuples), so it round-trips thro
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -21,6 +22,13 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 _ADDED: dict[str, Any] = {"position_head": "regress"}
 """Fields added after checkpoints were first written, with the value that reproduces those checkpoints:
 `from_dict` fills them in when a stored configuration lacks them."""
+
+
+GRID_STEP = 3.0
+"""Nominal spacing of the vgGCF grid over the search crop, pixels: a crop of S px gets floor(S / 3) points
+per axis, ends included (120 px: 40 x 40 maps, 3.08 px apart, as the reference code's linspace; the
+paper says 3 px; docs/decisions.md, D17). The tracker and the training samples use it;
+`STNetConfig.gcf_grid_step` checks that a model fits it."""
 
 
 @dataclass(frozen=True)
@@ -40,18 +48,19 @@ class STNetConfig:
     attention, split over ``heads``. ``dropout``: attention and output dropout. ``xcorr_scale``: factor
     on the depthwise cross-correlation. ``bn_*``, ``ln_eps``: normalisation constants.
 
-    Switches (``docs/model.md`` maps each to its decision in the reference document): ``audio_head``
-    (D4) fc = Linear(d, d) + ReLU on the audio features, none = the CNN output itself; ``gcf_head`` (D5)
-    the GCFNet pre-training head, mlp3 = 3 bias-free layers, fc = the STNet audio head; ``share_mha``
-    (D6) one attention module for both directions; ``pe_in`` (D7) qkv = the positional encoding is
-    added to the features (so it enters queries, keys and values), qk = to queries and keys only;
-    ``layernorm`` (D8) whole = each LayerNorm normalises a sample's whole feature block, with an
-    elementwise affine of that shape, token = each token's d channels; ``ln_after_sum`` (D9) a
-    LayerNorm on the sum of the two attention outputs. ``position_head`` (ours) regress = the paper's
-    MLP on the max over tokens, softargmax = the expected token-cell centre under a softmax over tokens
-    (`stnet.model.heads`). ``theta_v`` (D1): the visual confidence
-    threshold on max F^v for the observation O_t (0.3 AV16.3, 0.35 CAV3D); None = no threshold, O_t
-    always present (the reference code's observer never fails).
+    Switches: where the paper's text and the reference code differ, each is a setting whose code in
+    ``docs/decisions.md`` says which source the default follows and why. ``audio_head`` (D4) fc =
+    Linear(d, d) + ReLU on the audio features (the code), none = the CNN output itself (the paper's
+    text); ``gcf_head`` (D5) the GCFNet pre-training head, mlp3 = 3 bias-free layers (the paper), fc =
+    the STNet audio head; ``share_mha`` (D6) one attention module for both directions; ``pe_in`` (D7)
+    qkv = the positional encoding is added to the features (so it enters queries, keys and values), qk
+    = to queries and keys only; ``layernorm`` (D8) whole = each LayerNorm normalises a sample's whole
+    feature block, with an elementwise affine of that shape, token = each token's d channels;
+    ``ln_after_sum`` (D9) a LayerNorm on the sum of the two attention outputs. ``position_head`` (ours)
+    regress = the paper's MLP on the max over tokens, softargmax = the expected token-cell centre under
+    a softmax over tokens (`stnet.model.heads`). ``theta_v`` (D1, the paper's own visual observation):
+    the visual confidence threshold on max F^v for the observation O_t (0.3 AV16.3, 0.35 CAV3D); None =
+    no threshold, O_t always present (the reference code's observer never fails).
     """
 
     name: str = "paper"
@@ -109,6 +118,15 @@ class STNetConfig:
     def width(self) -> int:
         """The token width d (the last backbone width)."""
         return self.channels[-1]
+
+    def gcf_grid_step(self) -> float:
+        """`GRID_STEP` px, after checking that a `crop_size` crop gives `gcf_size` grid points per axis
+        at that spacing (else ValueError)."""
+        points = math.floor(self.crop_size / GRID_STEP)
+        if points != self.gcf_size:
+            raise ValueError(f"model: a {self.crop_size} px crop gives {points} vgGCF grid points per axis at "
+                             f"{GRID_STEP} px, the model expects gcf_size = {self.gcf_size}")
+        return GRID_STEP
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (tuples become lists)."""

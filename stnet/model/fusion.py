@@ -2,8 +2,9 @@
 
 For maps f^v, f^a (B, d, n, n): F_m = LN(LN1(f_m) + PE) as tokens (B, N, d), N = n * n row-major
 (y, then x); out_v = LN(F_v + MHA(q = F_a, k = v = F_v)), out_a = LN(F_a + MHA(q = F_v, k = v = F_a));
-f^av = LN_av(out_v + out_a). The switches of `STNetConfig` (D6-D9) choose shared or separate attention
-weights, where the positional encoding enters, the LayerNorm extent and whether LN_av exists.
+f^av = LN_av(out_v + out_a). The switches of `STNetConfig` choose shared or separate attention weights,
+where the positional encoding enters, the LayerNorm extent and whether LN_av exists: the paper's text and
+the reference code differ on each (docs/decisions.md, D6-D9); the defaults are the code's.
 """
 
 from __future__ import annotations
@@ -86,10 +87,10 @@ class FusedTokens(NamedTuple):
 class CrossModalAttention(nn.Module):
     """CMA over two (B, d, n, n) maps, n = ``size``; see the module docstring.
 
-    Switches: ``share_mha`` (D6) one MHA for both directions (else ``mha`` is the visual direction and
-    ``mha_audio`` the audio one); ``pe_in`` (D7) "qkv" adds the encoding before LN_v / LN_a, so F_m
-    carry it into queries, keys, values and the QAM; "qk" adds it to queries and keys only; ``layernorm``
-    (D8) whole-block or per-token LayerNorms (per-token: any n works); ``ln_after_sum`` (D9) LN_av.
+    Switches (docs/decisions.md, D6-D9): ``share_mha`` one MHA for both directions (else ``mha`` is the
+    visual direction and ``mha_audio`` the audio one); ``pe_in`` "qkv" adds the encoding before LN_v /
+    LN_a, so F_m carry it into queries, keys, values and the QAM; "qk" adds it to queries and keys only;
+    ``layernorm`` whole-block or per-token LayerNorms (per-token: any n works); ``ln_after_sum`` LN_av.
     """
 
     def __init__(self, config: STNetConfig, size: int) -> None:

@@ -20,7 +20,8 @@ def mlp(widths: tuple[int, ...], *, bias: bool, last_relu: bool = False) -> nn.S
 
 
 def layer_norm(config: STNetConfig, whole_shape: tuple[int, ...]) -> nn.LayerNorm:
-    """The LayerNorm of switch D8: over ``whole_shape`` (a sample's whole block, elementwise affine of
+    """The LayerNorm of ``config.layernorm`` (whole-block as the reference code, or per token so that any
+    map size works; docs/decisions.md, D8): over ``whole_shape`` (a sample's whole block, elementwise affine of
     that shape) when ``config.layernorm == "whole"``, else over the d channels of each token."""
     shape = whole_shape if config.layernorm == "whole" else (config.width,)
     return nn.LayerNorm(shape, eps=config.ln_eps)

@@ -2,11 +2,12 @@
 
 - ``paper``: the published system. The reference architecture (127 template, 120 crop resized to
   300/400/500, AlexNetV1 branches, 35 x 35 maps, whole-block LayerNorms, 10,174,720 parameters) with the
-  paper's choices where it is explicit and the reference code's where the reference document recommends
-  it (D3-D9), and the bugs fixed (B1, B14: eval mode for inference, no squeeze).
+  paper's choices where it is explicit and the reference code's where that keeps the released weights
+  usable (docs/decisions.md, D3-D9), and the code's bugs fixed (eval mode for inference, no squeeze at
+  batch size 1: B1, B14).
 - ``reference``: every switchable choice of the authors' code: the same network at the tracking sizes
   300/402/550 with 402 audio maps, and no visual threshold (O_t always present, as the code's separate
-  observer never fails; D1, D3). The authors trained at 300/400/500 and 400, which
+  observer never fails; docs/decisions.md, D1, D3). The authors trained at 300/400/500 and 400, which
   ``get_preset("reference").replace(search_sizes=(300, 400, 500), audio_size=400)`` gives). Weights are
   interchangeable with ``paper``: the map size stays 35.
 - ``lite``: the same modules for CPUs: narrower channels (16..64), smaller images, per-token LayerNorms

@@ -11,8 +11,8 @@ One tracking step, for B independent samples (speakers, or a training batch):
 Images are RGB 0..255, uint8 or float, not normalised; T, S, m2, G come from the configuration
 (paper: 127, 120, 3, 40). The model resizes and normalises internally, so callers never depend on a
 preset's internal sizes. Use ``with model.inference():`` to track: eval mode (BatchNorm running
-statistics, no dropout) under ``torch.inference_mode``, restored afterwards (the reference tracked in
-training mode, B1).
+statistics, no dropout) under ``torch.inference_mode``, restored afterwards (the reference code tracked
+in training mode, so its outputs were random; docs/decisions.md, B1).
 """
 
 from __future__ import annotations

@@ -4,7 +4,9 @@ See ``docs/training.md``.
 """
 
 from .got10k import PairSet, TrackSequence, read_got10k
+from .loop import train_stage
 from .pipeline import train
+from .processes import Processes, init_processes, seed_everything
 from .samples import (
     SampleConfig,
     SampleSet,
@@ -15,8 +17,8 @@ from .samples import (
     random_crop,
     split,
 )
-from .stages import DEFAULTS, STAGES, Processes, StageSettings, build_task, init_processes, seed_everything, train_stage
-from .tasks import GCFNetTask, STNetTask, VisualTask
+from .settings import DEFAULTS, STAGES, StageSettings
+from .tasks import GCFNetTask, STNetTask, VisualTask, build_task
 
 __all__ = [
     "DEFAULTS",

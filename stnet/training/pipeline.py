@@ -18,11 +18,15 @@ import numpy as np
 import torch.distributed as dist
 from torch.utils.data import Dataset, Subset
 
+from ..atomic import write_text
 from ..data import Sequence
 from ..model import STNetConfig
 from .got10k import PairSet, read_got10k
+from .loop import train_stage
+from .processes import init_processes, seed_everything
 from .samples import SampleConfig, SampleSet, cache_sequences, split
-from .stages import DEFAULTS, STAGES, Stage, build_task, init_processes, seed_everything, train_stage, with_overrides
+from .settings import DEFAULTS, STAGES, Stage, with_overrides
+from .tasks import build_task
 
 
 def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetConfig, out: str | os.PathLike[str],
@@ -70,7 +74,7 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
             progress=progress, processes=pr,
             metadata={"preset": config.name, "init": {k: str(v) for k, v in init.items()} if stage == "stnet" else {}})
     if pr.main:
-        (out / "train.json").write_text(json.dumps(summary, indent=1, default=str))
+        write_text(out / "train.json", json.dumps(summary, indent=1, default=str))
     return summary
 
 

@@ -1,6 +1,8 @@
 """Training samples as the paper makes them, cached on disk, and the train/validation split.
 
-One sample per annotated frame, camera and person (reference §6.1, bugs B10–B12 fixed):
+One sample per annotated frame, camera and person, made as the paper describes with the reference code's
+sampling bugs fixed (a clamp that wrote the wrong axis, crop and label at different origins;
+docs/decisions.md, B10–B12):
 
 - the face box (x, y, w, h) px is enlarged by w/i, h/i on each side, for the smallest i in 2…99 whose
   enlarged sides are at most crop − 2 px (always i = 2 for AV16.3 faces: a 2w × 2h box);
@@ -24,8 +26,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
-import tempfile
 import zlib
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
@@ -36,17 +36,16 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from avgeom import AcousticSetup, Selection, vggcf
 from avgeom.framing import Framing
-from avgeom.maps import AcousticSetup, Selection, vggcf
 
-from ..crops import cut, template
-from ..data import Sequence
+from ..atomic import atomic_path
+from ..crops import ImageBox, cut, template
+from ..data import Sequence, default_depths
 from ..model import STNetConfig
-from ..tracker import GRID_STEP, default_depths
 
 SHARD_VERSION = 1
 _ARRAYS = ("crops", "gcf", "targets", "sizes", "origins", "frames")
-Box = tuple[float, float, float, float]
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,7 @@ class SampleConfig:
             raise ValueError(f"SampleConfig.max_shift: expected None or >= 0 px, got {self.max_shift}")
 
 
-def enlarged_box(box: Box, limit: float) -> Box | None:
+def enlarged_box(box: ImageBox, limit: float) -> ImageBox | None:
     """The face box grown by (w/i, h/i) on each side for the smallest i in 2…99 with both sides <= limit
     px (reference `getSample`); None if even i = 99 is too large."""
     x, y, w, h = box
@@ -81,7 +80,7 @@ def enlarged_box(box: Box, limit: float) -> Box | None:
     return None
 
 
-def origin_range(box: Box, size: int, max_shift: float | None = None) -> tuple[tuple[int, int], tuple[int, int]]:
+def origin_range(box: ImageBox, size: int, max_shift: float | None = None) -> tuple[tuple[int, int], tuple[int, int]]:
     """Integer crop origins, ((u_lo, u_hi), (v_lo, v_hi)) inclusive, whose crop of pixels [o, o + size)
     contains `box` (pixel coordinates o … o + size − 1); with `max_shift`, also those keeping the box
     centre within max_shift px of the crop centre (size − 1)/2. A box of side <= size − 2 always fits."""
@@ -97,7 +96,7 @@ def origin_range(box: Box, size: int, max_shift: float | None = None) -> tuple[t
     return ranges[0], ranges[1]
 
 
-def random_crop(image: np.ndarray, box: Box, size: int, rng: np.random.Generator,
+def random_crop(image: np.ndarray, box: ImageBox, size: int, rng: np.random.Generator,
                 max_shift: float | None = None) -> tuple[np.ndarray, tuple[int, int]] | None:
     """A random (size, size, 3) crop containing the enlarged `box`, and its integer origin (u, v); None
     when the face is too large for the crop."""
@@ -151,10 +150,7 @@ def make_shard(sequence: Sequence, cam: str, person: str, model: STNetConfig, co
     if not keep.any():
         raise ValueError(f"{sequence.name} {cam} {person}: no frame has a face box (x, y, w, h with w, h > 0)")
     first = int(np.argmax(keep))
-    size = model.crop_size
-    if math.floor(size / GRID_STEP) != model.gcf_size:
-        raise ValueError(f"model: a {size} px crop gives {math.floor(size / GRID_STEP)} vgGCF points per axis at "
-                         f"{GRID_STEP} px, the model expects gcf_size = {model.gcf_size}")
+    size, grid_step = model.crop_size, model.gcf_grid_step()
     tmpl = template(sequence.frame(cam, first), tuple(truth.face_box[first]), model.template_size,
                     model.template_context)
     keep[: first + 1] = False
@@ -175,7 +171,7 @@ def make_shard(sequence: Sequence, cam: str, person: str, model: STNetConfig, co
             continue
         crop, (ou, ov) = sample
         maps = vggcf(gccs.at(float(times[f])), camera, gccs.setup, depths, box, (ou, ov, size, size), selection,
-                     GRID_STEP)
+                     grid_step)
         rows["crops"].append(crop)
         rows["gcf"].append(maps.maps.numpy().astype(np.float32))
         rows["targets"].append((box[0] + box[2] / 2 - ou, box[1] + box[3] / 2 - ov))
@@ -227,15 +223,10 @@ def cache_sequences(sequences: Iterable[Sequence], cache: str | os.PathLike[str]
 
 
 def _write_shard(folder: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
-    try:
+    with atomic_path(folder, folder=True) as tmp:
         for name, a in arrays.items():
             np.save(tmp / f"{name}.npy", a, allow_pickle=False)
         (tmp / "meta.json").write_text(json.dumps({**meta, "version": SHARD_VERSION, "count": len(arrays["frames"])}))
-        os.replace(tmp, folder)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 class SampleSet(Dataset):
@@ -277,7 +268,8 @@ class SampleSet(Dataset):
 
 def split(dataset: SampleSet, mode: Literal["random", "block"] = "random", fraction: float = 0.2,
           seed: int = 1) -> tuple[list[int], list[int]]:
-    """(train, validation) sample indices (D22). random: a seeded shuffle of all samples, the last
+    """(train, validation) sample indices (the paper does not say; docs/decisions.md, D22). random: a
+    seeded shuffle of all samples, the last
     `fraction` validate (the reference; adjacent frames leak, so the validation loss is optimistic);
     block: in each shard, the last `fraction` of its frames (contiguous in time) validate."""
     if not 0 < fraction < 1:

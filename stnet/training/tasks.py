@@ -8,11 +8,14 @@ losses dict holds "total" and its parts, batch means.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from torch import Tensor, nn
 from torch.nn.functional import binary_cross_entropy_with_logits, mse_loss
 
-from ..model import GCFNet, STNet, gcf_pseudo_label, stnet_loss
+from ..model import CheckpointError, GCFNet, STNet, STNetConfig, gcf_pseudo_label, load_checkpoint, stnet_loss
+from .settings import STAGES, Stage, StageSettings
 
 Batch = dict[str, Tensor]
 TaskOutput = tuple[dict[str, Tensor], Tensor]
@@ -83,3 +86,40 @@ def _argmax_position(maps: Tensor, cells: Tensor) -> Tensor:
     n = maps.shape[-1]
     index = maps.detach().flatten(1).argmax(1)
     return torch.stack([cells[index % n], cells[index // n]], -1)
+
+
+def build_task(stage: Stage, config: STNetConfig, settings: StageSettings, init: dict[str, Path] | None = None
+               ) -> VisualTask | GCFNetTask | STNetTask:
+    """The stage's task with a freshly initialised network (the reference's Xavier initialisation);
+    for ``stnet``, `init` = {"visual": checkpoint, "gcfnet": checkpoint} of the pre-training stages
+    (either may be missing: that branch starts from scratch)."""
+    if stage == "visual":
+        return VisualTask(STNet(config), settings.r_pos)
+    if stage == "gcfnet":
+        return GCFNetTask(GCFNet(config))
+    if stage != "stnet":
+        raise ValueError(f"stage: expected one of {STAGES}, got {stage!r}")
+    network = STNet(config)
+    init = init or {}
+    if "visual" in init:
+        network.visual.load_state_dict(_pretrained(init["visual"], config, STNet).visual.state_dict())
+    if "gcfnet" in init:  # conv1-conv6 only: the head is task-specific (docs/decisions.md, D5)
+        network.audio.backbone.load_state_dict(_pretrained(init["gcfnet"], config, GCFNet).backbone.state_dict())
+    return STNetTask(network)
+
+
+def _pretrained(path: Path, config: STNetConfig, kind: type[STNet] | type[GCFNet]) -> STNet | GCFNet:
+    """A pre-training stage's checkpoint for the stnet stage: the same preset and model type, and branch
+    settings equal to `config`'s (the heads, which the stnet stage trains afresh, may differ)."""
+    model = load_checkpoint(path, preset=config.name)
+    if not isinstance(model, kind):
+        raise CheckpointError(f"{path}: holds a {type(model).__name__}, expected a {kind.__name__}")
+    heads = {"position_head": config.position_head}
+    if model.config.replace(**heads) != config:
+        raise CheckpointError(f"{path}: its {config.name} configuration differs from the model's beyond the heads")
+    return model
+
+
+def trained_network(task: nn.Module) -> STNet | GCFNet:
+    """The whole network a task trains (what its checkpoints hold)."""
+    return task.network  # type: ignore[return-value]

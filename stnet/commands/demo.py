@@ -11,14 +11,15 @@ import time
 from pathlib import Path
 
 import avgeom
-from avgeom.maps import av163_depths
 
-from .data.av163 import read_av163_sequence
-from .evaluate import METHODS, run_method, score, tables
-from .sim import simulate
-from .track_cli import load_model, write_outputs
-from .tracker import track_sequence
-from .viz import plot_rig
+from ..atomic import write_text
+from ..data import read_av163_sequence
+from ..evaluate import METHODS, run_method, score, tables
+from ..model import load_model
+from ..sim import simulate
+from ..tracker import track_sequence
+from ..viz import plot_rig
+from .track import write_outputs
 
 DEFAULT_OUT = "demo-output"
 
@@ -42,11 +43,11 @@ def run(args: argparse.Namespace) -> dict:
     summary: dict = {"rig": "av16.3", "sequence": args.sequence, "cameras": {}}
     depths = {}
     for name, cam in rig.cameras.items():
-        d = av163_depths(args.sequence, name)
+        d = rig.depths(args.sequence, name)
         depths[name] = d.tolist()
         grid = avgeom.image_grid(cam.width, cam.height)
         points = cam.depth_planes(grid, d)  # (9, 96, 120, 3)
-        inside = rig.in_room(points)
+        inside = rig.in_source_box(points)
         summary["cameras"][name] = {
             "centre_m": [round(v, 4) for v in cam.center.tolist()],
             "depths_m": [round(v, 4) for v in depths[name]],
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> dict:
             "plane_centre_m": [[round(v, 3) for v in p] for p in points[:, 48, 60].tolist()],
         }
     picture = plot_rig(rig, depths, out / "rig.png", title=f"AV16.3 rig, {args.sequence} depth planes")
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     files = [picture, out / "summary.json"]
     # a two-speaker scene, tracked with the shipped weights and scored like the paper
     folder = simulate("mot-cross", 7, out / "scene", args.duration, cameras=[args.camera], workers=1,
@@ -67,8 +68,8 @@ def run(args: argparse.Namespace) -> dict:
     rows = [score(sequence, args.camera, tracks, "stnet")] + [
         score(sequence, args.camera, run_method(m, model, sequence, args.camera), m) for m in METHODS if m != "stnet"]
     table = tables(rows)
-    (out / "metrics.md").write_text(table + "\n")
-    (out / "metrics.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    write_text(out / "metrics.md", table + "\n")
+    write_text(out / "metrics.json", json.dumps(rows, indent=1, default=str) + "\n")
     summary.update(metrics=rows, scene=str(folder))
     summary["files"] = [str(f) for f in [*files, out / "metrics.md", out / "metrics.json"]]
     summary["seconds"] = round(time.perf_counter() - t0, 2)
@@ -87,5 +88,3 @@ def _print_table(summary: dict) -> None:
         print(f"| {name} | {tuple(c['centre_m'])} | {c['depths_m'][0]:.2f} … {c['depths_m'][-1]:.2f} "
               f"({len(c['depths_m'])}) | {c['grid'][1]}x{c['grid'][0]} | {c['points_in_room_per_plane']} |")
 
-
-__all__ = ["add_parser", "run"]

@@ -1,7 +1,7 @@
 """The STNet paper's per-sequence AV16.3 settings as data, and a check of the audio lags against a sequence.
 
-Tables keyed by the short sequence name (``"seq08"`` for ``seq08-1p-0100``), one entry per camera
-(cam1, cam2, cam3):
+Tables keyed by the short sequence name (``"seq08"`` for ``seq08-1p-0100``: `avgeom.sequence_key`), one entry
+per camera (cam1, cam2, cam3):
 
 - `LAG_FRAMES`: the reference code's audio lags (`cfgSeqSet`), in 25 Hz video frames (every lag is a
   whole number of frames; lag seconds = frames / 25). Audio sample 0 of the lagged signal lines up with
@@ -9,22 +9,19 @@ Tables keyed by the short sequence name (``"seq08"`` for ``seq08-1p-0100``), one
 - `TIMECODE_LAG_FRAMES`: the same quantity from the corpus timecodes, first timecode - 10 s (the AV3T
   recipe), for the MOT sequences; it fills in seq25 and seq30, which the reference code lacks.
 - `START_END`: the tracked frame range (`getSE`), 1-based and inclusive as published.
-- `DEPTHS`: the depth list z_k = B + I k, k = 0..8 (`Blist`, `Ilist`), metres of camera-frame depth.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
+from avgeom import sequence_key
 
-from .sequence import Sequence
+from ..sequence import Sequence
 
 FPS = 25
 CAMERAS = ("cam1", "cam2", "cam3")
-NUM_DEPTHS = 9
 
 LAG_FRAMES: dict[str, tuple[int, int, int]] = {
     "seq01": (146, 152, 181),
@@ -59,32 +56,8 @@ START_END: dict[str, tuple[tuple[int, int, int], tuple[int, int, int]]] = {
     "seq45": ((302, 360, 360), (900, 900, 900)),
 }
 
-_TRAIN_DEPTHS = ((1.5, 0.35), (2.75, 0.25), (2.3, 0.35))
-_TEST_DEPTHS = ((1.5, 0.35), (2.5, 0.25), (2.0, 0.3))
-_SEQ11_DEPTHS = ((1.5, 0.35), (2.5, 0.2), (2.0, 0.3))
-DEPTHS: dict[str, tuple[tuple[float, float], ...]] = {
-    "seq01": _TRAIN_DEPTHS,
-    "seq02": _TRAIN_DEPTHS,
-    "seq03": _TRAIN_DEPTHS,
-    "seq08": ((1.5, 0.35), (2.5, 0.25), (2.1, 0.3)),
-    "seq11": _SEQ11_DEPTHS,
-    "seq12": _SEQ11_DEPTHS,
-    "seq18": _TEST_DEPTHS,
-    "seq24": _TEST_DEPTHS,
-    "seq45": _TEST_DEPTHS,
-}
-
-
-def short_name(sequence: str) -> str:
-    """``"seq08-1p-0100"`` (or a path ending in it) -> ``"seq08"``."""
-    m = re.search(r"(seq\d\d)[^/\\]*$", str(sequence))
-    if not m:
-        raise KeyError(f"sequence: expected an AV16.3 name like 'seq08-1p-0100', got {sequence!r}")
-    return m.group(1)
-
-
 def _entry(table: Mapping[str, tuple], table_name: str, sequence: str, cam: str) -> tuple[str, int]:
-    key = short_name(sequence)
+    key = sequence_key(sequence)
     if key not in table:
         raise KeyError(f"{table_name}: no entry for {key}; known: {', '.join(sorted(table))}")
     if cam not in CAMERAS:
@@ -102,13 +75,6 @@ def start_end(sequence: str, cam: str) -> tuple[int, int]:
     """The tracked frame range of `cam` as 0-based frame indices (first, last), both inclusive."""
     key, c = _entry(START_END, "START_END", sequence, cam)
     return START_END[key][0][c] - 1, START_END[key][1][c] - 1
-
-
-def depths(sequence: str, cam: str) -> np.ndarray:
-    """The paper's depth list of `cam`, (9,) metres: B + I k for k = 0..8."""
-    key, c = _entry(DEPTHS, "DEPTHS", sequence, cam)
-    base, step = DEPTHS[key][c]
-    return base + step * np.arange(NUM_DEPTHS, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -135,7 +101,7 @@ def check_lags(sequence: str, measured: Mapping[str, float], tolerance_s: float 
     checks = []
     for cam, value in measured.items():
         table = paper_lag(sequence, cam)
-        checks.append(LagCheck(short_name(sequence), cam, table, float(value), abs(value - table) <= tolerance_s))
+        checks.append(LagCheck(sequence_key(sequence), cam, table, float(value), abs(value - table) <= tolerance_s))
     return checks
 
 

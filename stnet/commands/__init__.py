@@ -1,26 +1,27 @@
-"""The `stnet` command: `stnet <command> --help` for each command's options."""
+"""The `stnet` command: `stnet <command> --help` for each command's options.
+
+One module per sub-command, on top of the library (the library never imports a command). Each module
+has ``add_parser(subparsers)``, which adds its parser and sets ``run``: a function of the parsed
+arguments that returns a summary dict (printed as JSON with ``--json``) or an exit status.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from importlib import import_module
 
-from . import demo, evaluate, track_cli
-from .sim.cli import add_simulate_parser, run_simulate
-from .sim.pipeline import split_sequences
-from .training.cli import add_train_parser
+COMMANDS = ("simulate", "train", "track", "eval", "demo")
+"""The sub-commands, in the order `stnet --help` lists them; `stnet.commands.<name>` implements each."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="stnet", description="STNet audio-visual speaker tracking on calibrated rigs (AV16.3 built in).")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    add_simulate_parser(sub).set_defaults(run=run_simulate)
-    add_train_parser(sub, resolve_split=split_sequences)
-    track_cli.add_parser(sub)
-    evaluate.add_parser(sub, split_sequences)
-    demo.add_parser(sub)
+    for name in COMMANDS:
+        import_module(f"{__name__}.{name}").add_parser(sub)
     return ap
 
 
@@ -36,4 +37,3 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "json", False):
         print(json.dumps(summary, indent=1, default=str))
     return 0
-

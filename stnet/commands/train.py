@@ -1,4 +1,4 @@
-"""``stnet train``: the training stages from the command line (``stnet train --help``).
+"""`stnet train`: the training stages from the command line (``stnet train --help``).
 
 Under ``torchrun --nproc-per-node N -m stnet train ...`` the same command trains with N processes.
 """
@@ -6,24 +6,18 @@ Under ``torchrun --nproc-per-node N -m stnet train ...`` the same command trains
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ..data import Sequence, read_av163_sequence
 from ..model import get_preset
-from .pipeline import train
-from .samples import SampleConfig
-from .stages import DEFAULTS, STAGES
-
-SplitResolver = Callable[[str], list[Sequence]]
+from ..sim.pipeline import split_sequences
+from ..training import DEFAULTS, STAGES, SampleConfig, train
 
 
-def add_train_parser(subparsers: argparse._SubParsersAction, resolve_split: SplitResolver | None = None) -> None:
-    """Add ``train`` to a ``stnet`` sub-command parser. `resolve_split` turns a split name such as
-    ``av16.3-sim:train`` into sequences (None: only folders are accepted)."""
+def add_parser(sub: argparse._SubParsersAction) -> None:
     d = DEFAULTS
-    p = subparsers.add_parser(
+    p = sub.add_parser(
         "train", help="train STNet: visual and GCFNet pre-training, then the whole network",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
@@ -59,29 +53,28 @@ def add_train_parser(subparsers: argparse._SubParsersAction, resolve_split: Spli
     p.add_argument("--device", help="cpu or cuda (default: cuda when available)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
-    p.set_defaults(run=run_train, resolve_split=resolve_split)
+    p.set_defaults(run=run)
 
 
-def resolve_data(items: list[str], resolve_split: SplitResolver | None) -> list[Sequence]:
-    """Sequences of --data: existing folders are read as AV16.3-layout sequences, other names go to
-    `resolve_split`."""
+def resolve_data(items: list[str]) -> list[Sequence]:
+    """Sequences of --data: existing folders are read as AV16.3-layout sequences, NAME:PART names are
+    benchmark splits (`stnet.sim.pipeline.split_sequences`)."""
     sequences: list[Sequence] = []
     for item in items:
         if Path(item).is_dir():
             sequences.append(read_av163_sequence(item))
-        elif ":" in item and resolve_split is not None:
-            sequences += resolve_split(item)
+        elif ":" in item:
+            sequences += split_sequences(item)
         else:
-            raise FileNotFoundError(f"--data: {item!r} is not a sequence folder"
-                                    + ("" if resolve_split is None else " or a split name (NAME:PART)"))
+            raise FileNotFoundError(f"--data: {item!r} is not a sequence folder or a split name (NAME:PART)")
     return sequences
 
 
-def run_train(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the stages of `args` (see `add_train_parser`); returns the run summary."""
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the stages of `args`; returns the run summary."""
     stages = list(STAGES) if args.stage == "all" else [args.stage]
     init = {k: v for k, v in (("visual", args.init_visual), ("gcfnet", args.init_gcfnet)) if v}
-    return train(stages, resolve_data(args.data, getattr(args, "resolve_split", None)), get_preset(args.preset),
+    return train(stages, resolve_data(args.data), get_preset(args.preset),
                  args.out, seed=args.seed, resume=args.resume, split_mode=args.split, val_fraction=args.val_fraction,
                  samples=SampleConfig(frame_step=args.frame_step), cache=args.cache, got10k=args.got10k,
                  settings={"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "workers": args.workers},

@@ -9,22 +9,15 @@ sequence given as ROOT::seqNN. Initial boxes default to each person's first grou
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 
-import cv2
-import numpy as np
-
-from .data.av163 import read_av163_sequence
-from .data.cav3d import read_cav3d_sequence
-from .data.sequence import Sequence
-from .model import STNet, load_checkpoint
-from .tracker import TrackerConfig, read_frame, track_sequence
-from .tracks import Track, write_csv, write_json
-from .viz import plot_tracks
-
-SHIPPED_WEIGHTS = Path(__file__).parent / "weights" / "stnet-lite.safetensors"
+from ..atomic import staged_files
+from ..crops import ImageBox
+from ..data import Sequence, read_av163_sequence, read_cav3d_sequence
+from ..model import load_model
+from ..tracker import TrackerConfig, track_sequence
+from ..tracks import Track, write_csv, write_json
+from ..viz import grey_frame, plot_tracks, readable_frames, write_overlay
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -54,6 +47,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
 
 
 def tracker_config(args: argparse.Namespace) -> TrackerConfig:
+    """The `TrackerConfig` of the options `add_tracker_options` added."""
     return TrackerConfig(theta1=args.theta1, theta2=args.theta2, update_reset=args.update_reset)
 
 
@@ -65,16 +59,8 @@ def open_sequence(spec: str) -> Sequence:
     return read_av163_sequence(spec)
 
 
-def load_model(weights: Path | None) -> STNet:
-    path = weights or SHIPPED_WEIGHTS
-    if not path.is_file():
-        raise FileNotFoundError(f"weights: {path} does not exist" + (
-            "; this install ships no trained weights yet: train some with `stnet train` and pass --weights"
-            if weights is None else ""))
-    return load_checkpoint(path)
-
-
-def parse_boxes(specs: list[str]) -> dict[str, tuple[float, float, float, float]] | None:
+def parse_boxes(specs: list[str]) -> dict[str, ImageBox] | None:
+    """The --init boxes {speaker: (x, y, w, h)}, or None when none is given."""
     boxes = {}
     for spec in specs:
         try:
@@ -94,13 +80,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.camera not in sequence.cameras:
         raise ValueError(f"--camera {args.camera}: the sequence has {', '.join(sequence.cameras)}")
     tracks = track_sequence(model, sequence, args.camera, parse_boxes(args.init), config=tracker_config(args))
-    # write into a temporary folder first: a failure leaves no partial output
-    args.out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=args.out) as tmp:
-        tmp = Path(tmp)
+    with staged_files(args.out) as tmp:  # a failure leaves no partial output
         files = write_outputs(sequence, args.camera, tracks, tmp, video=args.video)
-        for f in files:
-            shutil.move(str(f), args.out / f.name)
     summary = {"sequence": sequence.name, "camera": args.camera, "speakers": [t.speaker for t in tracks],
                "frames": int(max(len(t.frames) for t in tracks)),
                "files": [str(args.out / f.name) for f in files],
@@ -113,54 +94,16 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def write_outputs(sequence: Sequence, cam: str, tracks: list[Track], out: Path, video: bool = False) -> list[Path]:
+    """The files of a tracked (sequence, camera) in `out`: tracks.csv, tracks.json, trajectories.png and,
+    with `video`, overlay.mp4; returns their paths."""
     meta = {"sequence": sequence.name, "camera": cam}
     files = [write_csv(tracks, out / "tracks.csv"), write_json(tracks, out / "tracks.json", **meta)]
     truth = {p: g.mouth2d for p, g in sequence.truth(cam).items()}
     start = int(min(t.frames[0] for t in tracks))
-    shown = next((img for img in _frames(sequence, cam, range(start, sequence.num_frames(cam))) if img is not None),
-                 None)  # the first readable frame from the tracks' start
-    files.append(plot_tracks(_grey(sequence, cam) if shown is None else shown, tracks, sequence.rig, cam,
+    shown = next((img for img in readable_frames(sequence, cam, range(start, sequence.num_frames(cam)))
+                  if img is not None), None)  # the first readable frame from the tracks' start
+    files.append(plot_tracks(grey_frame(sequence, cam) if shown is None else shown, tracks, sequence.rig, cam,
                              out / "trajectories.png", truth, title=f"{sequence.name} {cam}"))
     if video:
         files.append(write_overlay(sequence, cam, tracks, out / "overlay.mp4"))
     return files
-
-
-def write_overlay(sequence: Sequence, cam: str, tracks: list[Track], path: Path) -> Path:
-    """MP4 (mp4v) of the camera's frames with each speaker's estimate and quality drawn on; a frame that
-    cannot be read shows the previous one (grey before the first)."""
-    camera = sequence.rig.cameras[cam]
-    fps = float(sequence.rig.fps)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (camera.width, camera.height))
-    if not writer.isOpened():
-        raise RuntimeError(f"{path}: OpenCV cannot write MP4 (mp4v) here")
-    colours = [(0, 0, 255), (0, 200, 0), (255, 0, 0), (0, 200, 200)]
-    by_frame = [{int(f): i for i, f in enumerate(t.frames)} for t in tracks]
-    shown = _grey(sequence, cam)
-    try:
-        for frame, image in enumerate(_frames(sequence, cam, range(sequence.num_frames(cam)))):
-            shown = shown if image is None else image  # an unreadable frame shows the previous one
-            img = cv2.cvtColor(shown, cv2.COLOR_RGB2BGR)
-            for k, (tr, rows) in enumerate(zip(tracks, by_frame)):
-                i = rows.get(frame)
-                if i is None or not np.isfinite(tr.uv[i]).all():
-                    continue
-                u, v = (int(np.rint(x)) for x in tr.uv[i])
-                cv2.drawMarker(img, (u, v), colours[k % len(colours)], cv2.MARKER_CROSS, 12, 2)
-                cv2.putText(img, f"{tr.speaker} q={tr.quality[i]:.2f}", (u + 6, v - 6),
-                            cv2.FONT_HERSHEY_SIMPLEX, 0.35, colours[k % len(colours)], 1)
-            writer.write(img)
-    finally:
-        writer.release()
-    return path
-
-
-def _frames(sequence: Sequence, cam: str, indices: range):
-    """The frames `indices` of `cam` (RGB uint8), None for those that cannot be read."""
-    camera = sequence.rig.cameras[cam]
-    return (read_frame(sequence, cam, i, (camera.height, camera.width, 3)) for i in indices)
-
-
-def _grey(sequence: Sequence, cam: str) -> np.ndarray:
-    camera = sequence.rig.cameras[cam]
-    return np.full((camera.height, camera.width, 3), 128, np.uint8)
