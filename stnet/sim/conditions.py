@@ -29,7 +29,7 @@ from .effects import light_level
 from .geometry import ray_box, ray_ellipsoid
 from .labels import ConditionLabels, labels_from_rows
 from .motion import Trajectory
-from .scene import Interferer, MovingBox, OrientedBox, Person, Scene, Window, window_value
+from .scene import Interferer, MovingBox, OrientedBox, Person, Scene, in_windows
 from .sounds import KINDS
 from .staging import FACING_CAMERAS, TABLE_HALF, WAYPOINTS, Itinerary, make_person, random_looks, table_point
 
@@ -129,10 +129,6 @@ def _with(scene: Scene, **changes) -> Scene:
     return dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes))
 
 
-def _in_windows(windows: Sequence[Window], t: np.ndarray) -> np.ndarray:
-    return window_value(tuple((a, b, 1.0) for a, b, _ in windows), t, 0.0) > 0
-
-
 def _target(scene: Scene) -> Person:
     return next(p for p in scene.people if p.id == scene.effects.target)
 
@@ -178,7 +174,7 @@ def _flicker(scene: Scene, rng: np.random.Generator) -> Scene:
 
 
 def _flicker_on(view: View) -> dict[str, np.ndarray]:
-    return view.everyone(_in_windows(view.scene.effects.flicker, view.times))
+    return view.everyone(in_windows(view.scene.effects.flicker, view.times))
 
 
 def _look_alike(scene: Scene, rng: np.random.Generator) -> Scene:
@@ -378,7 +374,7 @@ def _window(effect: str, length: tuple[float, float], value: Callable[[np.random
 
 def _window_on(effect: str) -> Callable[[View], dict[str, np.ndarray]]:
     def on(view: View) -> dict[str, np.ndarray]:
-        return view.everyone(_in_windows(getattr(view.scene.effects, effect), view.times))
+        return view.everyone(in_windows(getattr(view.scene.effects, effect), view.times))
     return on
 
 
@@ -403,7 +399,7 @@ def _interferer(scene: Scene, rng: np.random.Generator) -> Scene:
 
 def _interferer_on(view: View) -> dict[str, np.ndarray]:
     source = view.scene.effects.interferer
-    return view.everyone(_in_windows(source.windows, view.times))
+    return view.everyone(in_windows(source.windows, view.times))
 
 
 def _target_silent(scene: Scene, rng: np.random.Generator) -> Scene:

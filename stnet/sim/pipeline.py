@@ -35,7 +35,7 @@ from .labels import format_conditions
 from .motion import fade_edges
 from .render import CameraRenderer, PersonState, exposure_at, single_threaded
 from .scenarios import make_scene
-from .scene import Scene, window_value
+from .scene import Scene, in_windows
 from .sounds import interferer_signal
 from .splits import scene_name, split_entries
 from .truth import ground_truth
@@ -284,8 +284,7 @@ def _audio(scene: Scene, dry: list[np.ndarray], acoustics: Acoustics, pool: Exec
         rng = np.random.default_rng(source.seed)
         sources.append((interferer_signal(source.kind, source.windows, n, scene.fs, rng), source.position, rng))
     if scene.effects.noise:
-        envelope = fade_edges(window_value(tuple((a, b, 1.0) for a, b, _ in scene.effects.noise), t, 0.0),
-                              int(0.1 * scene.fs))
+        envelope = fade_edges(in_windows(scene.effects.noise, t), int(0.1 * scene.fs))
         diffuse = (envelope, scene.effects.noise[0][2], np.random.default_rng([scene.seed, NOISE_STREAM]))
     return simulate_audio(talkers, scene.room.lo, scene.room.hi, scene.rig.mics.positions.numpy(), scene.fs,
                           acoustics, np.random.default_rng([scene.seed, AUDIO_STREAM]),

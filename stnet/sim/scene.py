@@ -206,6 +206,15 @@ def window_value(windows: tuple[Window, ...], t: np.ndarray | float, default: fl
     return out
 
 
+def in_windows(windows: tuple[Window, ...], t: np.ndarray | float) -> np.ndarray:
+    """True at times `t` (...) s inside any of `windows`."""
+    t = np.asarray(t, dtype=float)
+    out = np.zeros(t.shape, dtype=bool)
+    for start, end, _ in windows:
+        out |= (t >= start) & (t < end)
+    return out
+
+
 @dataclass(frozen=True)
 class Scene:
     """A scene to render and hear: rig, room, people, duration (s), the scenario's name and seed, and
