@@ -13,7 +13,8 @@ through the estimate instead:
    parabola through the best three values gives the final depth.
 
 The confidence of a depth is the peak's contrast along the ray: (peak - median) / (1.4826 MAD), the
-peak's height in robust standard deviations of the ray's GCF. Speech gives tens, silence a few
+peak's height in robust standard deviations of the ray's GCF (0 when the maximum is at an end of the
+searched segment). Speech gives tens, silence a few
 (`RayDepth.confidence`); a caller falls back to its smoothed track below a threshold.
 
 `DepthTrack` turns one speaker's image track on one camera into a smoothed 3D track: per frame the ray
@@ -144,7 +145,8 @@ def ray_depth(field: PooledGCF, camera: Camera, uv: Any, box: Box3, offset: Any 
     best = int(values.argmax())
     median = values.median()
     spread = 1.4826 * (values - median).abs().median()
-    confidence = float((values[best] - median) / spread) if float(spread) > 0 else 0.0
+    inside = 0 < best < n - 1  # a maximum on the searched segment's end is no peak
+    confidence = float((values[best] - median) / spread) if inside and float(spread) > 0 else 0.0
     h = float(depths[1] - depths[0])
     m = max(1, round(h / refine_step))
     fine = depths[best] + h * torch.arange(-m, m + 1, dtype=torch.float64) / m
@@ -161,14 +163,16 @@ class DepthTrack:
     position (2,) px and the frame time t s. The ray search (`ray_depth`) is trusted when its confidence
     reaches ``noise.min_confidence``; then the GCF peak next to the ray (`refine_peak`, within 8 cm) is
     the audio's 3D measurement. The Kalman filter (`stnet.kalman`) takes the ray across its direction
-    always and the audio point when trusted. `offset` (3,) m: the sound source relative to the tracked
-    point (see `ray_depth`). Returns the filtered source position (3,) m, the frame's `RayDepth` and
-    whether the audio was trusted.
+    (unless `ray_measures` is False: audio only, uv then being the audio's own peak pixel) and the audio
+    point when trusted. `offset` (3,) m: the sound source relative to the tracked point (see
+    `ray_depth`). Returns the filtered source position (3,) m, the frame's `RayDepth` and whether the
+    audio was trusted.
     """
 
     def __init__(self, camera: Camera, setup: AcousticSetup, box: Box3, offset: Any = None,
-                 noise: KalmanNoise = TRAINED, step: float = RAY_STEP) -> None:
+                 noise: KalmanNoise = TRAINED, step: float = RAY_STEP, ray_measures: bool = True) -> None:
         self.camera, self.setup, self.box, self.offset, self.step = camera, setup, box, offset, step
+        self.ray_measures = ray_measures
         self.filter = ConstantVelocityKalman(noise)
         self.focal_px = float(camera.K[1, 1])
         self.time: float | None = None
@@ -184,6 +188,8 @@ class DepthTrack:
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
         audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
         origin, direction = (v.numpy() for v in _ray(self.camera, uv, self.offset))
+        if self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
+            self.heard = False  # the image track jumped away from the 3D track: start again on the new ray
         if not self.heard:  # no trusted audio yet: (re)start on the ray, at the audio's best guess if any
             if audio is not None:
                 kf.start(audio, np.eye(3) * noise.sigma_audio**2)
@@ -194,9 +200,11 @@ class DepthTrack:
                 along = direction / np.linalg.norm(direction)
                 kf.start(origin + depth * direction, H.T @ R @ H + np.outer(along, along))  # 1 m along the ray
             return kf.position, found, trusted
-        kf.update(*ray_measurement(origin, direction, self._predicted_depth(origin), self.focal_px, noise.sigma_px))
+        if self.ray_measures:
+            kf.update(*ray_measurement(origin, direction, self._predicted_depth(origin), self.focal_px, noise.sigma_px))
         if audio is not None:
             kf.update(audio, np.eye(3), np.eye(3) * noise.sigma_audio**2)
+        kf.confine(*(np.asarray(b, dtype=float) for b in self.box))
         return kf.position, found, trusted
 
     def _predicted_depth(self, origin: np.ndarray) -> float:
@@ -234,6 +242,13 @@ def refine_peak(field: PooledGCF, start: Any, box: Box3, radius: float = 0.08,
             best, value = points[i], float(values[i])
         half = s
     return best, value
+
+
+def _distance_to_line(point: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> float:
+    """Distance (m) of `point` (3,) from the line origin + d direction."""
+    u = direction / np.linalg.norm(direction)
+    v = point - origin
+    return float(np.linalg.norm(v - (v @ u) * u))
 
 
 @functools.lru_cache(maxsize=8)

@@ -30,16 +30,20 @@ class KalmanNoise:
     sigma_px: error of the tracked pixel across the ray, pixels. sigma_audio: error of a trusted audio
     peak, metres (each axis). min_confidence: audio peaks below this `RayDepth.confidence` are not
     trusted (the speaker is taken as silent). init_speed: standard deviation of the initial velocity, m/s.
+    max_speed: speeds above it (m/s) are cut to it (people walk at up to 1.5). restart_m: a 3D track
+    farther than this from the camera ray (the image track jumped) starts again on the ray.
     """
 
-    accel: float = 0.5
-    sigma_px: float = 4.0
+    accel: float = 0.1
+    sigma_px: float = 8.0
     sigma_audio: float = 0.03
-    min_confidence: float = 8.0
+    min_confidence: float = 6.0
     init_speed: float = 0.5
+    max_speed: float = 2.0
+    restart_m: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("accel", "sigma_px", "sigma_audio", "init_speed"):
+        for name in ("accel", "sigma_px", "sigma_audio", "init_speed", "max_speed", "restart_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
         if not self.min_confidence >= 0:
@@ -83,6 +87,19 @@ class ConstantVelocityKalman:
         F, Q = transition(dt, self.noise.accel)
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
+
+    def confine(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Keep the position inside the box [lo, hi] (3,) m, a coordinate outside clipped to it and its
+        velocity set to 0, and the speed at most `noise.max_speed` (a silent speaker's track must not
+        coast away)."""
+        if self.x is None:
+            return
+        out = (self.x[:3] < lo) | (self.x[:3] > hi)
+        self.x[:3] = np.clip(self.x[:3], lo, hi)
+        self.x[3:][out] = 0.0
+        speed = float(np.linalg.norm(self.x[3:]))
+        if speed > self.noise.max_speed:
+            self.x[3:] *= self.noise.max_speed / speed
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
         """Measurement z (k,) = H (k, 3) position + noise of covariance R (k, k)."""

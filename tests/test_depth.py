@@ -240,3 +240,25 @@ def test_ray_measurement_axes(rig):
     assert np.allclose(R, np.eye(2) * (2 * 3 / 400) ** 2)
     for depth in (1.0, 4.0):  # every point of the ray measures the same
         assert np.allclose(H @ (centre + depth * direction), z)
+
+
+def test_confine_keeps_the_track_in_the_box_and_slow():
+    kf = ConstantVelocityKalman(KalmanNoise(max_speed=1.0))
+    kf.start(np.zeros(3), np.eye(3) * 0.01)
+    kf.x[3:] = [5.0, 0.0, -0.5]
+    kf.predict(1.0)  # to x = 5 m, beyond the box
+    kf.confine(np.full(3, -1.0), np.full(3, 1.0))
+    assert np.allclose(kf.position, [1.0, 0.0, -0.5]) and np.allclose(kf.x[3:], [0.0, 0.0, -0.5])
+    kf.x[3:] = [3.0, 4.0, 0.0]
+    kf.confine(np.full(3, -1.0), np.full(3, 1.0))
+    assert np.allclose(kf.x[3:], [0.6, 0.8, 0.0])
+
+
+def test_depth_track_restarts_when_the_image_track_jumps(rig):
+    camera = rig.cameras["cam2"]
+    (uv, _, p), (uv2, _, p2) = _talkers(rig, camera, 2, seed=31)
+    track = DepthTrack(camera, AcousticSetup.from_rig(rig), rig.source_box)
+    for k in range(3):
+        track.update(pooled_gcc(_window(rig, p, 1)), uv, 0.04 * k)
+    xyz, _, trusted = track.update(pooled_gcc(_window(rig, p2, 2)), uv2, 0.12)  # the image track jumped
+    assert trusted and np.linalg.norm(xyz - p2) < 0.05
