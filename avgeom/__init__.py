@@ -16,6 +16,7 @@ from .framing import Framing, frame_audio
 from .gcc import gcc_phat
 from .gcf import GCFOperator, gcf, gcf_at, gcf_fractional
 from .grids import box_grid, depth_list, image_grid, room_grid, room_mask
+from .localize import Peaks, PointGrid, direction_grid, doa, localize, map_peak, refine, top_peaks
 from .maps import STGCF, VGGCF, AcousticMaps, MapGrid, Selection, stgcf, vggcf
 from .mics import MicArray, all_pairs, checked_pairs
 from .rig import BUILT_IN_RIGS, Box, Cameras, Rig, calibration_folder, load_rig, rig_name, sequence_key
@@ -39,6 +40,8 @@ __all__ = [
     "LagTable",
     "MapGrid",
     "MicArray",
+    "Peaks",
+    "PointGrid",
     "Rig",
     "Selection",
     "StGCFStream",
@@ -48,6 +51,8 @@ __all__ = [
     "calibration_folder",
     "checked_pairs",
     "depth_list",
+    "direction_grid",
+    "doa",
     "frame_audio",
     "gcc_phat",
     "gcf",
@@ -56,12 +61,16 @@ __all__ = [
     "image_grid",
     "lag_table",
     "load_rig",
+    "localize",
+    "map_peak",
     "max_lag_samples",
+    "refine",
     "rig_name",
     "room_grid",
     "room_mask",
     "sequence_key",
     "stgcf",
     "tdoa",
+    "top_peaks",
     "vggcf",
 ]
