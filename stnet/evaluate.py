@@ -6,7 +6,8 @@ ground truth, on which the paper's numbers were computed: docs/decisions.md, D18
 person is visible; 3D is the mouth. Each method starts from each person's first ground-truth face box.
 Methods: `stnet` (the tracker), `vo` (visual branch alone), `ao` (full-image stGCF peak, one estimate
 per frame, shared by every person), `gcf` (plain GCF peak on a 10 cm lattice over the room, projected
-into the camera; also shared), `csrt` (OpenCV's CSRT). Sequences with one person go to the SOT table (2D
+into the camera; also shared), `csrt` (OpenCV's CSRT), `pf` (an audio-visual particle filter in 3D,
+docs/peers.md). Sequences with one person go to the SOT table (2D
 MAE px, 3D MAE m, ACC: the share of frames whose error is at most half the face-box diagonal), the
 others to the MOT table (MAE, MOTA, MOTP with the gate diag/15; MOTA by the standard CLEAR rule, and in
 the JSON also by the paper's identity-fixed rule where one estimate exists per person).
@@ -15,19 +16,20 @@ the JSON also by the paper's identity-fixed rule where one estimate exists per p
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
 
-from .baselines import track_csrt, track_gcf3d, track_stgcf, track_visual
+from .baselines import track_csrt, track_gcf3d, track_pf, track_stgcf, track_visual
 from .data import Sequence, default_depths
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
 from .tracker import TrackerConfig, initial_boxes, track_sequence
 from .tracks import Track
 
-METHODS = ("stnet", "vo", "ao", "gcf", "csrt")
+METHODS = ("stnet", "vo", "ao", "gcf", "csrt", "pf")
 
 
 class Truth(NamedTuple):
@@ -68,6 +70,8 @@ def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str,
         return [track_stgcf(sequence, cam, default_depths(sequence, cam))]
     if method == "gcf":
         return [track_gcf3d(sequence, cam)]
+    if method == "pf":
+        return track_pf(sequence, cam, initial_boxes(sequence, cam))
     tracks = []
     for person, (first, box) in initial_boxes(sequence, cam).items():
         if method == "vo":
@@ -110,19 +114,34 @@ def score(sequence: Sequence, cam: str, tracks: list[Track], method: str, truth:
     return row
 
 
+class Run(NamedTuple):
+    """One method's tracks on one view, with the view's ground truth."""
+
+    sequence: Sequence
+    camera: str
+    method: str
+    tracks: list[Track]
+    truth: Truth
+
+
+def runs(views: list[tuple[Sequence, str]], model: STNet | None, methods: tuple[str, ...] = METHODS,
+         progress: bool = True, config: TrackerConfig | None = None) -> Iterator[Run]:
+    """Every method on every (sequence, camera) view, in order, with a progress bar."""
+    with tqdm(total=len(views) * len(methods), desc="eval", unit="run", disable=not progress) as bar:
+        for seq, cam in views:
+            truth = ground_truth(seq, cam)
+            for method in methods:
+                yield Run(seq, cam, method, run_method(method, model, seq, cam, config), truth)
+                bar.update()
+
+
 def evaluate(sequences: list[Sequence], model: STNet, cameras: list[str] | None = None,
              methods: tuple[str, ...] = METHODS, progress: bool = True,
              config: TrackerConfig | None = None) -> list[dict]:
     """One score row (see `score`) per sequence x camera x method."""
     views = [(s, c) for s in sequences for c in (cameras or s.cameras)]
-    rows = []
-    with tqdm(total=len(views) * len(methods), desc="eval", unit="run", disable=not progress) as bar:
-        for seq, cam in views:
-            truth = ground_truth(seq, cam)
-            for method in methods:
-                rows.append(score(seq, cam, run_method(method, model, seq, cam, config), method, truth))
-                bar.update()
-    return rows
+    return [score(r.sequence, r.camera, r.tracks, r.method, r.truth)
+            for r in runs(views, model, methods, progress, config)]
 
 
 def tables(rows: list[dict]) -> str:

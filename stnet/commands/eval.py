@@ -1,23 +1,40 @@
-"""`stnet eval`: every method on a split's sequences and cameras; results.md and results.json."""
+"""`stnet eval`: every method on the sequences and cameras of splits or folders; results.md and results.json."""
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+import numpy as np
 
 from .. import evaluate as protocol
 from ..atomic import write_text
-from ..evaluate import METHODS, evaluate, tables
+from ..condition_tables import condition_scores, condition_tables, view_labels
+from ..data import Sequence
+from ..data.av163 import read_av163_sequence
+from ..data.view import SequenceView
+from ..evaluate import METHODS, runs, score, tables
 from ..model import load_model
 from ..sim.pipeline import split_sequences
+from ..sim.splits import split_entries
+from ..strict_json import to_json
 from .track import add_tracker_options, tracker_config
+
+QUICK_FRAMES, QUICK_LEAD = 100, 25
+"""`--quick`: frames per view, and how many of them come before the view's first condition frame."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate every method on a split (tables like the paper's)",
                        description=protocol.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--split", default="av16.3-sim:test", help="split name (default: av16.3-sim:test)")
+    p.add_argument("sources", nargs="*", metavar="SOURCE",
+                   help="split names or folders: a sequence folder, or a folder holding sequence folders at any "
+                        "depth (default: --split)")
+    p.add_argument("--split", default="av16.3-sim:test",
+                   help="split name, when no SOURCE is given (default: av16.3-sim:test)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a smaller selection: one camera per sequence (in turn) and {QUICK_FRAMES} frames from "
+                        f"{QUICK_LEAD} before its first condition frame (or from the start)")
     p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
@@ -34,12 +51,73 @@ def run(args: argparse.Namespace) -> dict:
         raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
     model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
     config = tracker_config(args)
-    rows = evaluate(split_sequences(args.split), model, args.cameras.split(",") if args.cameras else None, methods,
-                    config=config)
-    md = (f"# {args.split}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
-          f"{config.update_reset}\n\n" + tables(rows))
+    sources = args.sources or [args.split]
+    views = select_views(load_sources(sources), args.cameras.split(",") if args.cameras else None, args.quick)
+    rows, by_condition = [], []
+    for r in runs(views, model, methods, config=config):
+        rows.append(score(r.sequence, r.camera, r.tracks, r.method, r.truth))
+        by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
+                                         view_labels(r.sequence, r.camera))
+    md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
+          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + condition_tables(by_condition))
     write_text(args.out / "results.md", md + "\n")
-    write_text(args.out / "results.json", json.dumps(rows, indent=1, default=str) + "\n")
+    write_text(args.out / "results.json", to_json({"rows": rows, "conditions": by_condition}, indent=1) + "\n")
     if not args.json:
         print(md)
     return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
+
+
+def load_sources(sources: list[str]) -> list[Sequence]:
+    """The sequences of each source in turn: a split name (simulated where missing, `split_sequences`), a
+    sequence folder (AV16.3 layout), or a folder searched for sequence folders at any depth."""
+    sequences = []
+    for source in sources:
+        if _is_split(source):
+            sequences += split_sequences(source)
+            continue
+        folder = Path(source)
+        if not folder.is_dir():
+            raise ValueError(f"{source}: neither a split name nor a folder")
+        found = sequence_folders(folder)
+        if not found:
+            raise ValueError(f"{folder}: no sequence folder in it (expected <name>/<name>_timings_cam<c> files "
+                             "of the AV16.3 layout)")
+        sequences += [read_av163_sequence(f) for f in found]
+    return sequences
+
+
+def _is_split(name: str) -> bool:
+    try:
+        split_entries(name)
+    except ValueError:
+        return False
+    return True
+
+
+def sequence_folders(folder: Path) -> list[Path]:
+    """`folder` itself if it is a sequence folder (it holds `<its name>_timings_cam<c>`), else the
+    sequence folders below it, in name order."""
+    if any(folder.glob(f"{folder.name}_timings_cam*")):
+        return [folder]
+    return [f for sub in sorted(p for p in folder.iterdir() if p.is_dir()) for f in sequence_folders(sub)]
+
+
+def select_views(sequences: list[Sequence], cameras: list[str] | None, quick: bool) -> list[tuple[Sequence, str]]:
+    """The (sequence, camera) views to run: every camera (or `cameras`) of every sequence; with `quick`,
+    one camera per sequence (sequence k its k-th, cyclically) and a `QUICK_FRAMES` view of it starting
+    `QUICK_LEAD` frames before the first frame any condition labels on that camera."""
+    views = []
+    for k, seq in enumerate(sequences):
+        cams = [c for c in seq.cameras if cameras is None or c in cameras]
+        if cameras and not cams:
+            raise ValueError(f"--cameras: {seq.name} has none of {', '.join(cameras)} "
+                             f"(it has {', '.join(seq.cameras)})")
+        if not quick:
+            views += [(seq, c) for c in cams]
+            continue
+        cam = cams[k % len(cams)]
+        labelled = view_labels(seq, cam).frame
+        n = seq.num_frames(cam)
+        first = int(np.clip((labelled.min() if len(labelled) else 0) - QUICK_LEAD, 0, max(0, n - QUICK_FRAMES)))
+        views.append((SequenceView(seq, {cam: (first, min(n, first + QUICK_FRAMES) - 1)}), cam))
+    return views
