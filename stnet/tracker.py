@@ -6,8 +6,10 @@ Per video frame at time t (seconds, audio clock) and per speaker:
 2. run the visual branch: the observation O_t = (o_t, b_lmax), or None when max F^v < theta_v;
 3. vgGCF of the m1 audio frames ending at or before t, guided by the face box (o_t, b_lmax x b_lmax), or
    by the search box itself without a face (the paper's stGCF fallback);
-4. fuse: position (crop px; image position = crop origin + position) and quality q; the 3D position is
-   the image position back-projected at D_kmax (the depth of the vgGCF peak) plus ``z_offset_m``;
+4. fuse: position (crop px; image position = crop origin + position) and quality q; the 3D position
+   comes from the audio along the camera ray through it, smoothed by a 3D Kalman filter (`depth="ray"`,
+   `stnet.depth.DepthTrack`), or is the image position back-projected at D_kmax, the depth of the vgGCF
+   peak (`depth="dkmax"`, the paper); plus ``z_offset_m``;
 5. template update (q >= theta1: a new template at the estimate, of side b_lmax, or the initial scale
    without a face) or reset (q <= theta2: the initial template; the next crop is centred on o_t).
 
@@ -27,14 +29,20 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from avgeom import VGGCF, AcousticSetup, GCCStream, Rig, Selection, vggcf
+from avgeom import VGGCF, AcousticMaps, AcousticSetup, GCCStream, Rig, Selection, vggcf
 from avgeom.framing import Framing
 
 from .crops import ImageBox, search_crop, template
 from .data import AudioSource, Sequence, default_depths
+from .depth import DepthTrack, pooled_gcc
+from .kalman import TRAINED, KalmanNoise
 from .model import STNet
 from .model.stnet import TemplateFeatures
 from .tracks import Track
+
+MOUTH_OFFSET_M = -0.07
+"""World z of the mouth relative to the face-box centre, metres: the mean over the training split's
+seated-talker scene (-0.063 to -0.072 m on its three cameras), where the talker's sound comes from."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,11 @@ class TrackerConfig:
     AV16.3's mouth ground truth; docs/decisions.md, D13). margin_px: positions are clamped to the image
     enlarged by this margin.
     audio_lead_s: how far audio may be pushed ahead of the video before its oldest frames are dropped.
+    depth: where the 3D output's depth comes from: "ray" (the audio along the camera ray through the
+    estimate, then a 3D constant-velocity Kalman filter: `stnet.depth.DepthTrack`) or "dkmax" (the depth
+    plane of the highest vgGCF peak, the paper). mouth_offset_m: for "ray", the sound source's world z
+    relative to the tracked face-box centre (tuned on the training split). kalman: the filter's noise
+    levels (`stnet.kalman.TRAINED`).
     """
 
     theta1: float = 0.98
@@ -64,6 +77,9 @@ class TrackerConfig:
     z_offset_m: float = 0.0
     margin_px: float = 0.0
     audio_lead_s: float = 1.0
+    depth: Literal["ray", "dkmax"] = "ray"
+    mouth_offset_m: float = MOUTH_OFFSET_M
+    kalman: KalmanNoise = TRAINED
 
     def __post_init__(self) -> None:
         if not 0 < self.theta2 < self.theta1:
@@ -74,11 +90,14 @@ class TrackerConfig:
             raise ValueError(f"m1: expected an integer >= 1 audio frames, got {self.m1!r}")
         if not (self.margin_px >= 0 and self.audio_lead_s >= 0):
             raise ValueError(f"margin_px, audio_lead_s: expected >= 0, got {self.margin_px}, {self.audio_lead_s}")
+        if self.depth not in ("ray", "dkmax"):
+            raise ValueError(f"depth: expected 'ray' (audio along the camera ray) or 'dkmax' (the paper), "
+                             f"got {self.depth!r}")
 
 
 class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
-    tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped" first, then the action
+    tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
     "update" or "reset"; "track" when there is nothing to report."""
 
     speaker: str
@@ -101,12 +120,13 @@ def decide(quality: float, config: TrackerConfig) -> Literal["track", "update", 
 @dataclass
 class _Speaker:
     """Per-speaker state: initial and current template features (1, C, k, k), the initial target scale
-    max(w, h) px and the next crop centre (u, v) px."""
+    max(w, h) px, the next crop centre (u, v) px and, for the ray depth, the 3D track."""
 
     initial: Tensor
     template: Tensor
     scale: float
     centre: tuple[float, float]
+    track3d: DepthTrack | None = None
 
 
 class StreamingTracker:
@@ -123,7 +143,7 @@ class StreamingTracker:
         if camera_name not in rig.cameras:
             raise KeyError(f"camera_name: no camera {camera_name!r} in the rig; cameras: {', '.join(rig.cameras)}")
         self.model, self.config = model.eval(), config or TrackerConfig()
-        self.camera = rig.cameras[camera_name]
+        self.camera, self.source_box = rig.cameras[camera_name], rig.source_box
         self.depths = torch.as_tensor(np.asarray(depths, dtype=np.float64))
         setup = AcousticSetup.from_rig(rig)
         framing = Framing.from_seconds(setup.fs)
@@ -149,7 +169,7 @@ class StreamingTracker:
         centre = (x + w / 2, y + h / 2)
         with _inference(self.model):
             features = self._embed([self._template_image(image, centre, max(w, h))])
-        self.speakers[speaker] = _Speaker(features, features, max(w, h), centre)
+        self.speakers[speaker] = _Speaker(features, features, max(w, h), centre, self._depth_track())
         self.last_image = image
 
     def push_audio(self, samples: Any) -> int:
@@ -181,13 +201,14 @@ class StreamingTracker:
             maps = [self._vggcf(gcc, face, origin) for face, origin in zip(faces, origins)]
             position, quality = self.model.fuse(visual, torch.stack([m.maps for m in maps]))
             uv = origins + position.double()
-            return [self._finish(s, image, uv[i], faces[i], maps[i].depth, float(quality[i]), list(tags))
+            return [self._finish(s, image, uv[i], faces[i], maps[i], float(quality[i]), list(tags), gcc, t)
                     for i, s in enumerate(ids)]
 
     # --- one speaker's result ----------------------------------------------------------------------------
-    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, depth: float,
-                quality: float, tags: list[str]) -> Estimate:
-        """Clamp, apply the template rule, back-project: the speaker's `Estimate` for this frame."""
+    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, maps: AcousticMaps,
+                quality: float, tags: list[str], gcc: Tensor, t: float) -> Estimate:
+        """Clamp, apply the template rule, 3D: the speaker's `Estimate` for this frame (`maps`: its vgGCF,
+        `gcc` (m1, P, width): the frame's audio window)."""
         state = self.speakers[speaker]
         if face is None:
             tags.append("no-face")
@@ -206,12 +227,32 @@ class StreamingTracker:
                 state.centre = (face[0] + face[2] / 2, face[1] + face[3] / 2)
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
+        (x, y, z), heard = self._world_point(speaker, uv, gcc, maps, t)
+        if not heard:
+            tags.append("no-depth")
         if action != "track":
             tags.append(action)
-        xyz = self.camera.backproject(uv, torch.tensor(depth, dtype=torch.float64))
-        x, y, z = xyz.tolist()
         return Estimate(speaker, float(uv[0]), float(uv[1]), x, y, z + self.config.z_offset_m, quality,
                         "+".join(tags) or "track")
+
+    # --- 3D ----------------------------------------------------------------------------------------------
+    def _depth_track(self) -> DepthTrack | None:
+        """A new speaker's 3D track for the ray depth (None for D_kmax)."""
+        if self.config.depth != "ray":
+            return None
+        return DepthTrack(self.camera, self.audio.setup, self.source_box, (0.0, 0.0, self.config.mouth_offset_m),
+                          self.config.kalman)
+
+    def _world_point(self, speaker: str, uv: Tensor, gcc: Tensor, maps: AcousticMaps,
+                     t: float) -> tuple[list[float], bool]:
+        """World point (3,) m of the image position uv (2,) px, and whether its depth was heard: the 3D
+        track fed with the GCC of the vgGCF's chosen frames (ray depth; not heard below the confidence
+        threshold), or the back-projection at D_kmax (always)."""
+        track3d = self.speakers[speaker].track3d
+        if track3d is None:
+            return self.camera.backproject(uv, torch.tensor(maps.depth, dtype=torch.float64)).tolist(), True
+        xyz, _, trusted = track3d.update(pooled_gcc(gcc, gcc.shape[0] - 1 - maps.t), uv.numpy(), t)
+        return xyz.tolist(), trusted
 
     # --- helpers ------------------------------------------------------------------------------------------
     def _update_reset(self) -> bool:

@@ -96,13 +96,28 @@ def test_streaming_matches_whole_sequence(model, seq, rig, tracks):
 
 def test_3d_is_the_backprojection_at_an_acoustic_depth(model, seq, rig, tracks):
     cam = rig.cameras[CAM]
-    for t in tracks:
+    paper = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(depth="dkmax"), progress=False)
+    for t in paper:
         depth = cam.depth(torch.from_numpy(t.xyz))
         assert torch.isclose(depth[:, None], DEPTHS[None]).any(1).all()  # one of the depth planes
         torch.testing.assert_close(cam.backproject(torch.from_numpy(t.uv), depth), torch.from_numpy(t.xyz))
-    shifted = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(z_offset_m=-0.1), progress=False)
-    np.testing.assert_allclose(shifted[0].xyz[:, 2], tracks[0].xyz[:, 2] - 0.1, atol=1e-12)
-    np.testing.assert_array_equal(shifted[0].uv, tracks[0].uv)
+    np.testing.assert_array_equal(paper[0].uv, tracks[0].uv)  # the 3D does not change the image track
+    shifted = track_sequence(model, seq, CAM, depths=DEPTHS, config=TrackerConfig(depth="dkmax", z_offset_m=-0.1),
+                             progress=False)
+    np.testing.assert_allclose(shifted[0].xyz[:, 2], paper[0].xyz[:, 2] - 0.1, atol=1e-12)
+    np.testing.assert_array_equal(shifted[0].uv, paper[0].uv)
+
+
+def test_ray_depth_finds_the_sound_source(seq, rig, tracks):
+    """The blob sequence's sound comes from person1's first position at 2.5 m: the default 3D output
+    (audio along the ray, Kalman) finds it there, not on a depth plane."""
+    cam = rig.cameras[CAM]
+    source = cam.backproject(torch.tensor(seq.centres[0, 0]), torch.tensor(2.5, dtype=torch.float64)).numpy()
+    heard = np.array(["no-depth" not in s for s in tracks[0].state])
+    assert heard.sum() >= 3
+    assert np.linalg.norm(tracks[0].xyz[heard] - source, axis=1).max() < 0.05
+    depth = cam.depth(torch.from_numpy(tracks[0].xyz))
+    assert not torch.isclose(depth[:, None], DEPTHS[None], atol=1e-3).any()
 
 
 def test_first_frames_without_audio_history(model, rig):
@@ -176,7 +191,7 @@ def test_update_and_reset_for_mot(model, seq, rig, q, action):
     estimates = tracker.push_frame(seq.frame(CAM, 1), float(seq.times[1]))
     for e in estimates:
         state = tracker.speakers[e.speaker]
-        assert (action in _tags(e.state)) if action else e.state in ("track", "no-face")
+        assert (action in _tags(e.state)) if action else _tags(e.state) - {"no-depth"} <= {"track", "no-face"}
         changed = not torch.equal(state.template, state.initial)
         assert changed == (action == "update")
         if action != "reset" or "no-face" in _tags(e.state):

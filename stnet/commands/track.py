@@ -44,11 +44,14 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help=f"template reset threshold on q (default {TrackerConfig.theta2})")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
+    p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
+                   help="3D depth: ray = the audio along the camera ray through the estimate, smoothed by a 3D "
+                        "Kalman filter (default); dkmax = the depth plane of the highest vgGCF peak (the paper)")
 
 
 def tracker_config(args: argparse.Namespace) -> TrackerConfig:
     """The `TrackerConfig` of the options `add_tracker_options` added."""
-    return TrackerConfig(theta1=args.theta1, theta2=args.theta2, update_reset=args.update_reset)
+    return TrackerConfig(theta1=args.theta1, theta2=args.theta2, update_reset=args.update_reset, depth=args.depth)
 
 
 def open_sequence(spec: str) -> Sequence:
