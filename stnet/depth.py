@@ -45,6 +45,10 @@ RAY_STEP = 0.02
 REFINE_STEP = 0.001
 """Depth step of the refinement around the best ray sample, metres."""
 
+MOUTH_OFFSET_M = -0.07
+"""World z of the mouth (where a talker's sound comes from) relative to the face-box centre, metres:
+the mean over the training split's seated-talker scene, -0.063 to -0.072 m on its three cameras."""
+
 
 class RayDepth(NamedTuple):
     """The audio depth along one camera ray: camera-frame `depth` m, world `point` (3,) m, the pooled GCF
