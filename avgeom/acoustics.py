@@ -80,10 +80,11 @@ class AcousticSetup:
                              f"(max_lag {self.max_lag}, upsample {self.upsample}), got {tuple(gcc.shape)}")
 
     @returns_input_kind
-    def lag_index(self, points: Any, flat: bool = False) -> torch.Tensor:
-        """GCC lag-axis indices (..., P) int64 of world points (..., 3) at this setup's lag rate, on the
-        points' device; with `flat`, positions in one GCC frame flattened to (P width,): index + p width for
-        pair p. Non-finite points get the array centre's indices (`mask` excludes them)."""
+    def lag_index(self, points: Any, flat: bool = False, dtype: torch.dtype = torch.int64) -> torch.Tensor:
+        """GCC lag-axis indices (..., P) of world points (..., 3) at this setup's lag rate, on the points'
+        device, as `dtype` (int64; int16 halves a large grid's table again and always holds the indices
+        without `flat`); with `flat`, positions in one GCC frame flattened to (P width,): index + p width
+        for pair p. Non-finite points get the array centre's indices (`mask` excludes them)."""
         p = as_tensor(points, "points", torch.float64)
         mics = self._mics_on(p.device)
         p = _finite_or_centre(p, mics)
@@ -91,7 +92,10 @@ class AcousticSetup:
                             device=p.device)
         if flat:
             offset += torch.arange(self.pairs.shape[0], device=p.device) * self.width
-        return rounded_path_differences(p, mics, self.pairs, self.lag_rate / self.c, offset)
+        if dtype not in (torch.int16, torch.int32, torch.int64) or (
+                flat and torch.iinfo(dtype).max < self.width * self.pairs.shape[0]):
+            raise ValueError(f"dtype: expected an integer type that holds the indices, got {dtype}")
+        return rounded_path_differences(p, mics, self.pairs, self.lag_rate / self.c, offset, dtype)
 
     def _mics_on(self, device: torch.device) -> torch.Tensor:
         return self.mic_positions if self.mic_positions.device == device else self.mic_positions.to(device)

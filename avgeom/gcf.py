@@ -55,15 +55,16 @@ class GCFOperator:
         self.shape = tuple(idx.shape[:-1])
         self.pairs, self.width = idx.shape[-1], width
         self.mask = None if mask is None else _checked_mask(mask, self.shape)
-        flat = idx.reshape(-1, self.pairs) + torch.arange(self.pairs, device=idx.device) * width
         if encoding not in ("auto", "rows", "diff"):
             raise ValueError(f"encoding: expected 'auto', 'rows' or 'diff', got {encoding!r}")
         self.axis = None if encoding == "rows" else _diff_axis(idx, self.mask, force=encoding == "diff")
         if self.axis is None:
+            flat = idx.reshape(-1, self.pairs).to(torch.int32) + torch.arange(
+                self.pairs, device=idx.device, dtype=torch.int32) * width
             keep = None if self.mask is None else self.mask.reshape(-1)
             self.matrix = _rows_matrix(flat, self.pairs * width, keep)
         else:
-            self.matrix = _diff_matrix(idx, flat, self.axis, self.pairs * width)
+            self.matrix = _diff_matrix(idx, self.axis, width)
         self._moved: dict[str, tuple[torch.Tensor, torch.Tensor | None]] = {}
 
     @property
@@ -251,7 +252,8 @@ def _taps(x: torch.Tensor, width: int, kernel: str) -> tuple[torch.Tensor, torch
 
 
 def _checked_index(lag_index: Any, width: int) -> torch.Tensor:
-    """Integer GCC lag-axis indices in [0, width) as int64; a `LagTable` is checked against `width`."""
+    """Integer GCC lag-axis indices in [0, width) as int32 (int16 kept), compact for large grids; a
+    `LagTable` is checked against `width`."""
     if isinstance(lag_index, LagTable):
         lag_index.check(lag_index.lag_rate, width)
         lag_index = lag_index.index
@@ -261,7 +263,9 @@ def _checked_index(lag_index: Any, width: int) -> torch.Tensor:
     if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= width):
         lo, hi = int(idx.min()), int(idx.max())
         raise ValueError(f"lag_index: values in [{lo}, {hi}] outside the GCC's {width} lags [0, {width - 1}]")
-    return idx.to(torch.int64)
+    if width * max(1, idx.shape[-1]) >= 2**31:
+        raise ValueError(f"lag_index: {idx.shape[-1]} pairs of {width} lags do not fit one look-up matrix")
+    return idx if idx.dtype in (torch.int16, torch.int32) else idx.to(torch.int32)
 
 
 def _checked_mask(mask: Any, shape: tuple[int, ...]) -> torch.Tensor:
@@ -303,26 +307,55 @@ def _rows_matrix(flat: torch.Tensor, n_cols: int, keep: torch.Tensor | None) -> 
                 n_cols)
 
 
-def _diff_matrix(idx: torch.Tensor, flat: torch.Tensor, axis: int, n_cols: int) -> torch.Tensor:
+def _diff_matrix(idx: torch.Tensor, axis: int, width: int) -> torch.Tensor:
     """CSR matrix of lag changes along `axis`: rows in the order of the point shape with `axis` moved last;
-    the first point of each line has +1 at all its lags, the others +1 at new and -1 at old lags.
+    the first point of each line has +1 at all its P lags, the others +1 at new and -1 at old lags.
 
-    Entries are laid out (row, pair, lower column first), which is CSR's sorted order: no sort needed."""
-    f = flat.reshape(idx.shape).movedim(axis, -2)  # (..., n_axis, P)
-    previous = torch.cat([f[..., :1, :], f[..., :-1, :]], dim=-2)
-    new = f != previous
-    new[..., 0, :] = True
-    old = new.clone()
-    old[..., 0, :] = False
-    lower = torch.where(old, torch.minimum(f, previous), f)
-    sign = torch.where(old & (f > previous), -1.0, 1.0).to(torch.float64)  # of the lower column's entry
-    cols = torch.stack([lower, torch.maximum(f, previous)], dim=-1)
-    vals = torch.stack([sign, -sign], dim=-1)
-    valid = torch.stack([new, old], dim=-1)
-    n_rows = math.prod(f.shape[:-1])
-    crow = torch.zeros(n_rows + 1, dtype=torch.int64, device=f.device)
-    crow[1:] = valid.reshape(n_rows, -1).sum(dim=1, dtype=torch.int64).cumsum(0)
-    return _csr(crow, cols[valid], vals[valid], n_rows, n_cols)
+    Built without temporaries of the size of the whole table in int64: the rows' entry counts give the
+    CSR row offsets, and each entry is written at its place (row, pair, lower column first), CSR's
+    sorted order."""
+    n_pairs = idx.shape[-1]
+    f = idx.movedim(axis, -2)
+    n = f.shape[-2]
+    f = f.reshape(-1, n, n_pairs)  # (lines, n, P)
+    lines = f.shape[0]
+    device = f.device
+    changed = f[:, 1:] != f[:, :-1]  # (lines, n - 1, P)
+    per_row = torch.empty(lines, n, dtype=torch.int64, device=device)
+    per_row[:, 0] = n_pairs
+    per_row[:, 1:] = 2 * torch.count_nonzero(changed, dim=-1)
+    crow = torch.cat([per_row.new_zeros(1), per_row.reshape(-1).cumsum(0)])
+    nnz = int(crow[-1])
+    col_dtype = torch.int32 if max(n_pairs * width, nnz) < 2**31 else torch.int64
+    col = torch.empty(nnz, dtype=col_dtype, device=device)
+    val = torch.empty(nnz, dtype=torch.float64, device=device)
+    pair_offset = torch.arange(n_pairs, device=device, dtype=col_dtype) * width
+    first = crow[:-1].reshape(lines, n)[:, 0, None] + torch.arange(n_pairs, device=device)  # (lines, P)
+    col[first] = f[:, 0].to(col_dtype) + pair_offset
+    val[first] = 1.0
+    # the changes in row-major order (line, point k >= 1, pair p), as positions q in `changed`
+    q = changed.reshape(-1).nonzero()[:, 0]
+    del changed
+    change_row = q // n_pairs  # line (n - 1) + k - 1
+    p = (q - change_row * n_pairs).to(col_dtype)
+    line = change_row // (n - 1)
+    new_at = q + (line + 1) * n_pairs  # position of (line, k, p) in the table f
+    del q
+    changes_before = torch.cat([per_row.new_zeros(1), (per_row[:, 1:] // 2).reshape(-1).cumsum(0)])
+    rank = torch.arange(new_at.numel(), device=device) - changes_before[change_row]
+    at = crow[change_row + line + 1] + 2 * rank  # CSR row line n + k
+    del rank, line, change_row
+    table = f.reshape(-1)
+    new = table[new_at].to(col_dtype) + pair_offset[p]
+    old = table[new_at - n_pairs].to(col_dtype) + pair_offset[p]
+    del new_at, p
+    new_is_lower = new < old
+    col[at] = torch.minimum(new, old)
+    col[at + 1] = torch.maximum(new, old)
+    sign = torch.where(new_is_lower, 1.0, -1.0).to(torch.float64)  # of the lower column's entry
+    val[at] = sign
+    val[at + 1] = -sign
+    return _csr(crow, col, val, lines * n, n_pairs * width)
 
 
 def _csr(crow: torch.Tensor, col: torch.Tensor, val: torch.Tensor, n_rows: int, n_cols: int) -> torch.Tensor:

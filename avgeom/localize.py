@@ -49,7 +49,7 @@ class PointGrid:
             raise ValueError(f"points: expected shape (..., 3), got {tuple(self.points.shape)}")
         self.setup = setup
         self.mask = setup.mask(self.points)
-        self.operator = GCFOperator(setup.lag_index(self.points), setup.width, self.mask)
+        self.operator = GCFOperator(setup.lag_index(self.points, dtype=torch.int16), setup.width, self.mask)
 
     @returns_input_kind
     def __call__(self, gcc: Any) -> Any:
@@ -203,8 +203,9 @@ def refine(gcc: Any, start: Any, mic_positions: Any, lag_rate: float, pairs: Any
 
     The basin is small: the GCF of a broadband source has narrow peaks with side lobes. Measured on the
     AV16.3 arrays (white noise, 20 dB SNR, 4 frames, 64 kHz lag rate; benchmarks/bench_localize.py):
-    starts 2 cm off end within 5 mm of the source 95 % of the time, 5 cm off 60 %, 10 cm off 33 %,
-    27 cm off 20 %. Start from the peak of a fine grid (a 2-3 cm lattice around a coarse peak).
+    of 20 starts (5 sources x 4 directions) 2 cm off, 90 % end within 5 mm of the source; 5 cm off 60 %;
+    10 cm off 20 %; 14 cm off 10 %; 27 cm off 30 %. Start from the peak of a fine grid (a 2-3 cm lattice
+    around a coarse peak).
     """
     to_numpy = not any(isinstance(a, torch.Tensor) for a in (gcc, start, mic_positions))
     device = device_of(gcc, start, mic_positions)

@@ -128,7 +128,7 @@ class MapGrid:
         self.setup = setup
         self.points = camera.depth_planes(self.uv, self.depths)
         self.mask = setup.mask(self.points)
-        self.operator = GCFOperator(setup.lag_index(self.points), setup.width, self.mask)
+        self.operator = GCFOperator(setup.lag_index(self.points, dtype=torch.int16), setup.width, self.mask)
 
     @property
     def lag_rate(self) -> float:

@@ -156,11 +156,14 @@ def lag_table(
 
 
 def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
-                             offset: torch.Tensor | None = None) -> torch.Tensor:
-    """rint(`path_differences`) as int64 (..., P), in blocks of points to bound the temporaries."""
-    blocks = [path_differences(b, mics, pairs, scale, offset).round_() for b in points.reshape(-1, 3).split(_CHUNK)]
-    out = blocks[0] if len(blocks) == 1 else torch.cat(blocks)
-    return out.to(torch.int64).reshape(*points.shape[:-1], pairs.shape[0])
+                             offset: torch.Tensor | None = None, dtype: torch.dtype = torch.int64) -> torch.Tensor:
+    """rint(`path_differences`) as integers (..., P) of `dtype` (the caller makes sure they fit), in blocks
+    of points to bound the temporaries."""
+    flat = points.reshape(-1, 3)
+    out = torch.empty(flat.shape[0], pairs.shape[0], dtype=dtype, device=points.device)
+    for start in range(0, flat.shape[0], _CHUNK):
+        out[start:start + _CHUNK] = path_differences(flat[start:start + _CHUNK], mics, pairs, scale, offset).round_()
+    return out.reshape(*points.shape[:-1], pairs.shape[0])
 
 
 

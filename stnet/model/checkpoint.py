@@ -24,6 +24,8 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 from torch import Tensor
 
+from avgeom import __version__
+
 from ..atomic import atomic_path
 from .audio import GCFNet
 from .config import STNetConfig
@@ -52,6 +54,7 @@ def save_checkpoint(model: STNet | GCFNet, path: str | os.PathLike[str], *,
         "preset": model.config.name,
         "config": model.config.to_dict(),
         "sha256": _digest(tensors),
+        "package_version": __version__,  # the stnet-av version that wrote the file
         "metadata": dict(metadata or {}),
     }
     with atomic_path(path) as tmp:
