@@ -39,14 +39,16 @@ def _frames(n: int, rng: np.random.Generator) -> list[np.ndarray]:
     return out
 
 
-def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: str) -> dict[str, float]:
+def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: str,
+          depth: str = TrackerConfig.depth) -> dict[str, float]:
     rig = avgeom.load_rig("av16.3")
     rng = np.random.default_rng(0)
     images = _frames(warmup + frames, rng)
     fs, offset = rig.fs, 0.4
     audio = (0.1 * rng.standard_normal((16, int(fs * (offset + (warmup + frames) / FPS + 0.1))))).astype(np.float32)
     depths = rig.depths("seq08", CAM)
-    tracker = StreamingTracker(model, rig, CAM, depths, TrackerConfig(update_reset=update_reset))  # type: ignore[arg-type]
+    config = TrackerConfig(update_reset=update_reset, depth=depth)  # type: ignore[arg-type]
+    tracker = StreamingTracker(model, rig, CAM, depths, config)
     for s, box in zip(("p1", "p2"), ((120, 100, 30, 30), (220, 140, 30, 30)), strict=False):
         if len(tracker.speakers) < speakers:
             tracker.add_speaker(s, images[0], box)

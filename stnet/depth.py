@@ -192,7 +192,7 @@ class DepthTrack:
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
         audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
         origin, direction = (v.numpy() for v in _ray(self.camera, uv, self.offset))
-        if self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
+        if self.ray_measures and self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
             self.heard = False  # the image track jumped away from the 3D track: start again on the new ray
         if not self.heard:  # no trusted audio yet: (re)start on the ray, at the audio's best guess if any
             if audio is not None:

@@ -10,7 +10,8 @@ from _reference import plain_lag_index, plain_maps
 from _scenes import CAM, BlobSequence
 
 from avgeom import AcousticSetup, GCCStream, room_grid
-from stnet.baselines import track_csrt, track_gcf3d
+from stnet.baselines import track_csrt, track_gcf3d, track_stgcf
+from stnet.depth import MOUTH_OFFSET_M
 
 
 def moving_patch_video(n: int = 30, start=(60.0, 80.0), velocity=(3.0, 1.5)):
@@ -68,3 +69,24 @@ def test_gcf3d_peak_is_the_plain_loops_and_finds_the_source(rig):
     # the noise source sits at the first blob, 2.5 m deep: the 3D peak is near it
     source = rig.cameras[CAM].backproject(seq.centres[0, 0], np.float64(2.5))
     assert np.linalg.norm(track.xyz[-1] - source) < 0.3
+
+
+def test_audio_only_with_continuous_depth_finds_the_source(rig):
+    """The blob sequence's sound comes from person1's first position at 2.5 m: the continuous-depth AO
+    finds it in 3D; the paper's AO puts it on a depth plane."""
+    seq = BlobSequence(rig, frames=24, offset=0.4)
+    cam = rig.cameras[CAM]
+    depths = rig.depths("seq08", CAM)
+    source = cam.backproject(torch.tensor(seq.centres[0, 0]), torch.tensor(2.5, dtype=torch.float64)).numpy()
+    track = track_stgcf(seq, CAM, depths)
+    heard = np.array([s == "track" for s in track.state])
+    assert heard.sum() >= 10 and set(track.state) <= {"track", "no-depth", "no-audio"}
+    assert np.linalg.norm(track.xyz[heard] - source, axis=1).max() < 0.05
+    # the image position is the source raised to the face-box centre, as a face tracker reports
+    raised = cam.project(torch.from_numpy(track.xyz[heard] + [0.0, 0.0, -MOUTH_OFFSET_M])).numpy()
+    np.testing.assert_allclose(track.uv[heard], raised, atol=1e-9)
+    paper = track_stgcf(seq, CAM, depths, depth="planes")
+    on_plane = cam.depth(torch.from_numpy(paper.xyz[heard]))
+    assert torch.isclose(on_plane[:, None], depths[None]).any(1).all()
+    with pytest.raises(ValueError, match="depth"):
+        track_stgcf(seq, CAM, depths, depth="nearest")
