@@ -67,7 +67,8 @@ def run_method(method: str, model: STNet | None, sequence: Sequence, cam: str,
     if method == "stnet":
         return track_sequence(model, sequence, cam, config=config, progress=False)
     if method == "ao":
-        return [track_stgcf(sequence, cam, default_depths(sequence, cam))]
+        paper = config is not None and config.depth == "dkmax"  # the paper's depth for AO too
+        return [track_stgcf(sequence, cam, default_depths(sequence, cam), depth="planes" if paper else "ray")]
     if method == "gcf":
         return [track_gcf3d(sequence, cam)]
     if method == "pf":
