@@ -34,15 +34,11 @@ from avgeom.framing import Framing
 
 from .crops import ImageBox, search_crop, template
 from .data import AudioSource, Sequence, default_depths
-from .depth import DepthTrack, pooled_gcc
+from .depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
 from .kalman import TRAINED, KalmanNoise
 from .model import STNet
 from .model.stnet import TemplateFeatures
 from .tracks import Track
-
-MOUTH_OFFSET_M = -0.07
-"""World z of the mouth relative to the face-box centre, metres: the mean over the training split's
-seated-talker scene (-0.063 to -0.072 m on its three cameras), where the talker's sound comes from."""
 
 
 @dataclass(frozen=True)
