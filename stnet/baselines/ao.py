@@ -15,7 +15,7 @@ from ..kalman import KalmanNoise
 from ..tracks import Track
 from ._audio import audio_track
 
-AUDIO_ONLY = KalmanNoise(min_confidence=10.0)
+AUDIO_ONLY = KalmanNoise(accel=0.1, sigma_audio=0.1, min_confidence=6.0)
 """The audio-only filter's noise levels (tuned on the training split; docs/evaluation.md)."""
 
 
