@@ -8,11 +8,14 @@ pick a format from the extension still do), and an interrupted or failed write l
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import signal
+import threading
 import uuid
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 
@@ -61,17 +64,117 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
     return path
 
 
+OUTPUTS_LIST = ".stnet-outputs.json"
+"""The file in an output folder that names the entries the last run of a command wrote there."""
+
+
+def plain_name(name: object, what: str) -> str:
+    """`name` if it is one plain path component (a file or folder name: not empty, no '/', '\\', ':' or NUL,
+    not starting with '.', so neither '.' nor '..'), else ValueError naming `what`. For every name that
+    comes from a user or a file and becomes part of a path."""
+    if not isinstance(name, str) or not name or name.startswith(".") or any(c in name for c in "/\\:\0") \
+            or Path(name).name != name:
+        raise ValueError(f"{what}: expected a plain file or folder name (no '/', '\\', ':', no leading '.'), "
+                         f"got {name!r}")
+    return name
+
+
 @contextmanager
-def staged_files(folder: str | os.PathLike[str]) -> Iterator[Path]:
-    """A temporary folder inside `folder` for a set of outputs: when the block succeeds, each file written
-    there is renamed into `folder` (replacing a file of the same name); when it fails, none is."""
+def staged_files(folder: str | os.PathLike[str], what: str = "out") -> Iterator[Path]:
+    """A temporary folder inside the output folder `folder` for one run's outputs.
+
+    Checked at once, before any work: `folder` must be a folder that can be written in, or be creatable
+    as one; else ValueError naming `what` (e.g. "--out"). When the block succeeds, each entry written in
+    the temporary folder replaces the one of that name in `folder`; the entries that the previous run
+    listed in `folder/.stnet-outputs.json` and this run did not write are removed, so no stale output
+    stays beside the new ones; the list is rewritten. Other files in `folder` are left alone. Ctrl-C
+    waits while the entries move. When the block fails, Ctrl-C included, nothing is moved, and the
+    folders this call created are removed again: nothing is left behind.
+    """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    created = _create_folders(folder, what)
     tmp = _temporary(folder / "staged")
-    tmp.mkdir()
+    try:
+        tmp.mkdir()
+    except OSError as exc:
+        _remove_empty(created)
+        raise ValueError(f"{what}: cannot write in {folder} ({exc.strerror})") from None
     try:
         yield tmp
-        for path in sorted(tmp.iterdir()):
-            os.replace(path, folder / path.name)
-    finally:
+        with _interrupts_held():
+            _replace_outputs(tmp, folder)
+    except BaseException:
         _remove(tmp)
+        _remove_empty(created)
+        raise
+    _remove(tmp)
+
+
+def _create_folders(folder: Path, what: str) -> list[Path]:
+    """Create `folder` and its missing parents; returns those created, innermost first."""
+    missing, existing = [], folder
+    while not existing.exists() and not existing.is_symlink():
+        missing.append(existing)
+        existing = existing.parent
+    if not existing.is_dir():
+        where = "is a file" if existing == folder else f"lies under {existing}, which is a file"
+        raise ValueError(f"{what}: {folder} {where}; expected a folder")
+    created: list[Path] = []
+    for path in reversed(missing):
+        try:
+            path.mkdir()
+        except OSError as exc:
+            _remove_empty(created)
+            raise ValueError(f"{what}: cannot create {folder} ({exc.strerror})") from None
+        created.insert(0, path)
+    return created
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for path in folders:
+        with suppress(OSError):
+            path.rmdir()
+
+
+def _replace_outputs(staged: Path, folder: Path) -> None:
+    """Move the entries of `staged` into `folder`, remove the previous run's other outputs, list the new."""
+    names = sorted(p.name for p in staged.iterdir())
+    stale = sorted(_listed_outputs(folder) - set(names))
+    aside = _temporary(folder / "old")
+    aside.mkdir()
+    try:
+        for name in stale + names:  # stale entries and folders move aside: os.replace cannot replace a folder
+            path = folder / name
+            if (path.exists() or path.is_symlink()) and (name in stale or (path.is_dir() and not path.is_symlink())):
+                os.replace(path, aside / name)
+        for name in names:
+            os.replace(staged / name, folder / name)
+        write_text(folder / OUTPUTS_LIST, json.dumps({"written_by": "stnet", "outputs": names}, indent=1) + "\n")
+    finally:
+        _remove(aside)
+
+
+def _listed_outputs(folder: Path) -> set[str]:
+    """The plain names the previous run listed in `folder/.stnet-outputs.json` (none without a readable list)."""
+    try:
+        listed = json.loads((folder / OUTPUTS_LIST).read_text()).get("outputs")
+    except (OSError, ValueError, AttributeError):
+        return set()
+    plain = set()
+    for name in listed if isinstance(listed, list) else []:
+        with suppress(ValueError):
+            plain.add(plain_name(name, OUTPUTS_LIST))
+    return plain
+
+
+@contextmanager
+def _interrupts_held() -> Iterator[None]:
+    """Hold Ctrl-C (SIGINT) and SIGTERM back until the block is done (in the main thread; elsewhere, a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)

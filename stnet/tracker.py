@@ -20,7 +20,7 @@ branch and the fusion run once per frame for all speakers (one batch). See ``doc
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
@@ -150,6 +150,8 @@ class StreamingTracker:
         self.grid_step = c.gcf_grid_step()
         self.speakers: dict[str, _Speaker] = {}
         self.last_image: np.ndarray | None = None
+        self.last_maps: dict[str, tuple[AcousticMaps, tuple[float, float, float]]] = {}
+        """Of the last `push_frame`, per speaker: its vgGCF and search box (x, y, side) px."""
 
     # --- input -------------------------------------------------------------------------------------------
     def add_speaker(self, speaker: str, image: np.ndarray, box: ImageBox) -> None:
@@ -158,10 +160,7 @@ class StreamingTracker:
         if speaker in self.speakers:
             raise ValueError(f"speaker: {speaker!r} is already tracked")
         _check_image(image, self.image_shape)
-        x, y, w, h = (float(b) for b in box)
-        if not (w > 0 and h > 0 and x < self.camera.width and y < self.camera.height and x + w > 0 and y + h > 0):
-            raise ValueError(f"box: expected (x, y, w, h) with w, h > 0 overlapping the "
-                             f"{self.camera.width}x{self.camera.height} image, got {box}")
+        x, y, w, h = check_box(box, self.camera.width, self.camera.height)
         centre = (x + w / 2, y + h / 2)
         with _inference(self.model):
             features = self._embed([self._template_image(image, centre, max(w, h))])
@@ -195,6 +194,8 @@ class StreamingTracker:
             origins = torch.tensor([o for _, o in cuts], dtype=torch.float64)
             faces = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
             maps = [self._vggcf(gcc, face, origin) for face, origin in zip(faces, origins)]
+            size = float(self.model.config.crop_size)
+            self.last_maps = {s: (m, (float(o[0]), float(o[1]), size)) for s, m, o in zip(ids, maps, origins)}
             position, quality = self.model.fuse(visual, torch.stack([m.maps for m in maps]))
             uv = origins + position.double()
             return [self._finish(s, image, uv[i], faces[i], maps[i], float(quality[i]), list(tags), gcc, t)
@@ -338,22 +339,25 @@ def initial_boxes(sequence: Sequence, cam: str) -> dict[str, tuple[int, ImageBox
 
 
 def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mapping[str, ImageBox] | None = None,
-                   depths: Any = None, config: TrackerConfig | None = None, progress: bool = True) -> list[Track]:
+                   depths: Any = None, config: TrackerConfig | None = None, progress: bool = True,
+                   on_frame: Callable[[int, StreamingTracker], None] | None = None) -> list[Track]:
     """Track the speakers of `sequence` on camera `cam`: one `Track` per speaker, from its first frame on.
 
     init_boxes: {speaker: (x, y, w, h)} on frame 0, or None for each person's first ground-truth face box.
     depths: (D,) metres, default `default_depths`. A frame that cannot be read reuses the previous one.
+    on_frame(frame, tracker) is called after each tracked frame (e.g. to keep `tracker.last_maps`).
     """
     starts = initial_boxes(sequence, cam) if init_boxes is None else {s: (0, b) for s, b in init_boxes.items()}
     tracker = StreamingTracker(model, sequence.rig, cam, default_depths(sequence, cam) if depths is None else depths,
                                config)
     times = sequence.frame_times(cam)
     rows: dict[str, list[tuple[int, float, Estimate]]] = {s: [] for s in starts}
-    fed = 0
+    fed, problem = 0, ""
     for i, t in enumerate(tqdm(times, desc=f"{sequence.name} {cam}", unit="frame", disable=not progress)):
         end = min(sequence.audio.num_samples, math.floor(t * tracker.audio.setup.fs + 1e-6))
         fed = _feed_audio(tracker, sequence.audio, fed, end)
-        image = read_frame(sequence, cam, i, tracker.image_shape)
+        image, why = _frame_or_problem(sequence, cam, i, tracker.image_shape)
+        problem = problem or (why and f"frame {i}: {why}")
         shown = image if image is not None else tracker.last_image
         for s, (first, box) in starts.items():
             if s not in tracker.speakers and first <= i and shown is not None:
@@ -361,6 +365,12 @@ def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mappi
         if tracker.speakers:
             for e in tracker.push_frame(image, float(t)):
                 rows[e.speaker].append((i, float(t), e))
+            if on_frame is not None:
+                on_frame(i, tracker)
+    if not tracker.speakers:
+        raise ValueError(f"{sequence.name} {cam}: no frame to start tracking on: none of the {len(times)} frames "
+                         f"from the first initial box on is an RGB image of shape {tracker.image_shape}"
+                         + (f" (first problem: {problem})" if problem else ""))
     return [_track(s, r) for s, r in rows.items() if r]
 
 
@@ -373,12 +383,30 @@ def _feed_audio(tracker: StreamingTracker, audio: AudioSource, start: int, stop:
 
 def read_frame(sequence: Sequence, cam: str, index: int, shape: tuple[int, int, int]) -> np.ndarray | None:
     """Frame `index`, or None if it cannot be read or has the wrong shape (a missing or corrupt frame)."""
+    return _frame_or_problem(sequence, cam, index, shape)[0]
+
+
+def _frame_or_problem(sequence: Sequence, cam: str, index: int,
+                      shape: tuple[int, int, int]) -> tuple[np.ndarray | None, str]:
+    """(frame `index`, "") or (None, why it cannot be used)."""
     try:
         image = sequence.frame(cam, index)
         _check_image(image, shape)
-    except Exception:  # any decoder or file error: the tracker reuses the previous frame and says so
-        return None
-    return image
+    except Exception as exc:  # any decoder or file error: the tracker reuses the previous frame and says so
+        return None, str(exc)
+    return image, ""
+
+
+def check_box(box: ImageBox, width: int, height: int) -> tuple[float, float, float, float]:
+    """The box (x, y, w, h) px as floats, if it is finite, 0 < w <= width, 0 < h <= height, and it
+    overlaps the width x height image (it may lie partly outside); else ValueError. The bound keeps the
+    template the box asks for no larger than a few frames' worth of memory."""
+    x, y, w, h = (float(b) for b in box)
+    if not (math.isfinite(x) and math.isfinite(y) and 0 < w <= width and 0 < h <= height and x < width
+            and y < height and x + w > 0 and y + h > 0):
+        raise ValueError(f"box: expected (x, y, w, h) px with 0 < w <= {width}, 0 < h <= {height}, overlapping the "
+                         f"{width}x{height} image, got {tuple(box)}")
+    return x, y, w, h
 
 
 def _track(speaker: str, rows: list[tuple[int, float, Estimate]]) -> Track:

@@ -107,7 +107,7 @@ def test_track_command_writes_nothing_when_it_fails(tmp_path, rig, monkeypatch):
         track.run(track.argparse.Namespace(
             sequence=str(folder), camera="cam1", init=[], weights=weights, theta1=0.98, theta2=0.94,
             update_reset="auto", out=out, video=False, json=True))
-    assert list(out.iterdir()) == []  # neither the CSV and JSON written before the plot nor a temporary folder
+    assert not out.exists()  # neither the CSV and JSON written before the plot, a temporary folder, nor --out
 
 
 def test_track_command_errors(tmp_path, capsys):

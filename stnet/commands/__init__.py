@@ -32,6 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, FloatingPointError) as exc:
         print(f"stnet {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: the outputs were staged (`stnet.atomic.staged_files`), none is left
+        print(f"stnet {args.command}: interrupted", file=sys.stderr)
+        return 130
     if isinstance(summary, int):  # the command printed its own output and chose its exit status
         return summary
     if getattr(args, "json", False):

@@ -1,25 +1,29 @@
 """`stnet demo`: a short two-speaker scene simulated on the real AV16.3 rig, both speakers tracked with
 the shipped weights, the paper's metrics for STNet and the baselines, and every output a user gets: the
-CSV/JSON tracks, a trajectory plot, an MP4 overlay, and a picture of the rig with its depth planes.
+CSV/JSON tracks, the plots (trajectories, error over time, acoustic maps), an MP4 overlay with the acoustic
+maps, and a picture of the rig with its depth planes (docs/outputs.md). Progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 import avgeom
 
-from ..atomic import write_text
+from ..atomic import staged_files, write_text
 from ..data import read_av163_sequence
-from ..evaluate import METHODS, run_method, score, tables
+from ..evaluate import METHODS, method_legend, metrics_document, run_method, score, tables
 from ..model import load_model
 from ..sim import simulate
-from ..tracker import track_sequence
+from ..strict_json import to_json
+from ..tracker import TrackerConfig, track_sequence
 from ..viz import plot_rig
-from .track import write_outputs
+from .track import map_recorder, write_outputs
 
 DEFAULT_OUT = "demo-output"
 
@@ -36,9 +40,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(args.out)
+    with staged_files(final, "--out") as out:  # --out checked first; a failure leaves no partial output
+        summary = _demo(args, out, final)
+    if not args.json:
+        print(f"wrote {len(summary['files'])} files to {final}/ in {summary['seconds']} s")
+    return summary
+
+
+def _demo(args: argparse.Namespace, out: Path, final: Path) -> dict:
+    """`run` with the outputs written to `out`, named in the summary by their place in `final`."""
     t0 = time.perf_counter()
+
+    def step(n: int, what: str) -> None:  # progress on stderr: stdout stays the table (or the --json summary)
+        print(f"[{time.perf_counter() - t0:5.1f} s] {n}/4 {what}", file=sys.stderr, flush=True)
+
+    step(1, "the AV16.3 rig and its depth planes")
     rig = avgeom.load_rig("av16.3")
     summary: dict = {"rig": "av16.3", "sequence": args.sequence, "cameras": {}}
     depths = {}
@@ -55,28 +72,34 @@ def run(args: argparse.Namespace) -> dict:
             "points_in_room_per_plane": inside.flatten(1).sum(1).tolist(),
             "plane_centre_m": [[round(v, 3) for v in p] for p in points[:, 48, 60].tolist()],
         }
-    picture = plot_rig(rig, depths, out / "rig.png", title=f"AV16.3 rig, {args.sequence} depth planes")
-    write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    files = [picture, out / "summary.json"]
+    files = [plot_rig(rig, depths, out / "rig.png", title=f"AV16.3 rig, {args.sequence} depth planes")]
     # a two-speaker scene, tracked with the shipped weights and scored like the paper
+    step(2, f"simulating a {args.duration:g} s two-speaker scene (mot-cross, seed 7) on {args.camera}")
     folder = simulate("mot-cross", 7, out / "scene", args.duration, cameras=[args.camera], workers=1,
-                      progress=False, overwrite=True)
+                      progress=True, overwrite=True)
     sequence = read_av163_sequence(folder)
     model = load_model(None)
-    tracks = track_sequence(model, sequence, args.camera, progress=False)
-    files += write_outputs(sequence, args.camera, tracks, out, video=True)
-    rows = [score(sequence, args.camera, tracks, "stnet")] + [
-        score(sequence, args.camera, run_method(m, model, sequence, args.camera), m) for m in METHODS if m != "stnet"]
-    table = tables(rows)
-    write_text(out / "metrics.md", table + "\n")
-    write_text(out / "metrics.json", json.dumps(rows, indent=1, default=str) + "\n")
-    summary.update(metrics=rows, scene=str(folder))
-    summary["files"] = [str(f) for f in [*files, out / "metrics.md", out / "metrics.json"]]
+    step(3, "tracking both speakers with the shipped weights; plots and the video with its acoustic maps")
+    recorder = map_recorder(sequence, args.camera, None, every_frame=True)
+    config = TrackerConfig()
+    tracks = track_sequence(model, sequence, args.camera, config=config, on_frame=recorder)
+    files += write_outputs(sequence, args.camera, tracks, out, video=True, recorder=recorder, video_maps=True,
+                           thresholds=(config.theta1, config.theta2))
+    others = [m for m in METHODS if m != "stnet"]
+    step(4, f"the baselines ({', '.join(others)}) and the paper's metrics")
+    rows = [score(sequence, args.camera, tracks, "stnet")]
+    for m in tqdm(others, desc="baselines", unit="method", file=sys.stderr):
+        rows.append(score(sequence, args.camera, run_method(m, model, sequence, args.camera), m))
+    table = tables(rows) + "\n" + method_legend(rows)
+    files.append(write_text(out / "metrics.md", table + "\n"))
+    files.append(write_text(out / "metrics.json", to_json(metrics_document(rows), indent=1) + "\n"))
+    summary.update(metrics=rows, scene=str(final / folder.relative_to(out)))
+    summary["files"] = [str(final / Path(f).relative_to(out)) for f in [*files, out / "summary.json"]]
     summary["seconds"] = round(time.perf_counter() - t0, 2)
+    write_text(out / "summary.json", to_json(summary, indent=1) + "\n")  # last: after scoring, with the time
     if not args.json:
         _print_table(summary)
         print(table)
-        print(f"wrote {len(summary['files'])} files to {out}/ in {summary['seconds']} s")
     return summary
 
 

@@ -8,16 +8,18 @@ from pathlib import Path
 import numpy as np
 
 from .. import evaluate as protocol
-from ..atomic import write_text
+from ..atomic import staged_files, write_text
 from ..condition_tables import condition_scores, condition_tables, view_labels
 from ..data import Sequence
 from ..data.av163 import read_av163_sequence
 from ..data.view import SequenceView
-from ..evaluate import METHODS, runs, score, tables
-from ..model import load_model
+from ..evaluate import METHODS, method_legend, metrics_document, runs, score, tables
+from ..model import STNet, load_model
+from ..protocols import PROTOCOLS, evaluate_protocol, open_protocol, protocol_tables
 from ..sim.pipeline import split_sequences
 from ..sim.splits import split_entries
 from ..strict_json import to_json
+from ..tracker import TrackerConfig
 from .track import add_tracker_options, tracker_config
 
 QUICK_FRAMES, QUICK_LEAD = 100, 25
@@ -39,18 +41,36 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
     add_tracker_options(p)
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
+                   help="the paper's protocol on your copy of a real corpus (with --data): its test sequences, "
+                        "cameras, frame ranges and rules; tables beside the paper's published numbers")
+    p.add_argument("--data", type=Path, default=None, metavar="PATH",
+                   help="with --protocol: the corpus folder (AV16.3: the folder of the sequence folders; CAV3D: "
+                        "the dataset folder)")
+    p.add_argument("--sequences", default=None,
+                   help="with --protocol: comma-separated subset of its sequences (e.g. seq08,seq11)")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="with --protocol: only the first N frames of each range (a quick check)")
     p.add_argument("--out", type=Path, required=True, help="output folder for results.md and results.json")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> dict:
+    with staged_files(args.out, "--out") as out:  # --out checked first; a failure leaves no partial output
+        return _evaluate(args, out)
+
+
+def _evaluate(args: argparse.Namespace, out: Path) -> dict:
+    """`run` with the outputs written to `out` (they move to --out when it returns)."""
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = set(methods) - set(METHODS)
     if unknown:
         raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
     model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
     config = tracker_config(args)
+    if args.protocol or args.data or args.sequences or args.max_frames is not None:
+        return run_protocol(args, methods, model, config, out)
     sources = args.sources or [args.split]
     views = select_views(load_sources(sources), args.cameras.split(",") if args.cameras else None, args.quick)
     rows, by_condition = [], []
@@ -59,12 +79,45 @@ def run(args: argparse.Namespace) -> dict:
         by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
                                          view_labels(r.sequence, r.camera))
     md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
-          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + condition_tables(by_condition))
-    write_text(args.out / "results.md", md + "\n")
-    write_text(args.out / "results.json", to_json({"rows": rows, "conditions": by_condition}, indent=1) + "\n")
+          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + condition_tables(by_condition)
+          + "\n" + method_legend(rows))
+    write_text(out / "results.md", md + "\n")
+    write_text(out / "results.json", to_json({**metrics_document(rows), "conditions": by_condition}, indent=1)
+               + "\n")
     if not args.json:
         print(md)
     return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
+
+
+def run_protocol(args: argparse.Namespace, methods: tuple[str, ...], model: STNet | None,
+                 config: TrackerConfig, out: Path) -> dict:
+    """`stnet eval --data PATH --protocol NAME`: the protocol's views, checked complete before anything runs."""
+    if args.protocol is None or args.data is None:
+        raise ValueError("--protocol and --data go together: --data PATH (your copy of the corpus) "
+                         f"--protocol {'|'.join(PROTOCOLS)}")
+    if args.sources:
+        raise ValueError(f"--protocol: the corpus comes from --data, not from SOURCE ({', '.join(args.sources)})")
+    views = open_protocol(args.protocol, args.data, _names(args.sequences), _names(args.cameras), args.max_frames)
+    rows = evaluate_protocol(args.protocol, views, model, methods, config)
+    complete = args.sequences is None and args.cameras is None and args.max_frames is None
+    notes = [f"{v.name} {n}" for v in views for n in v.info.get("protocol_notes", [])]
+    shifts = sorted({v.info["session_shift"] for v in views if v.info.get("session_shift")})
+    md = (f"# {args.protocol} on {args.data}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
+          f"{config.update_reset}; session pixel shifts: {', '.join(shifts) or 'none found'}"
+          f"{'' if complete else '; part of the protocol (--sequences, --cameras or --max-frames)'}\n\n"
+          + protocol_tables(args.protocol, rows, complete) + "\n\n" + method_legend(rows)
+          + "".join(f"\n\nSync: {n}" for n in notes))
+    doc = {"protocol": args.protocol, "data": str(args.data), "complete": complete, "sync_notes": notes,
+           "session_shifts": shifts, **metrics_document(rows)}
+    write_text(out / "results.md", md + "\n")
+    write_text(out / "results.json", to_json(doc, indent=1) + "\n")
+    if not args.json:
+        print(md)
+    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
+
+
+def _names(text: str | None) -> list[str] | None:
+    return None if text is None else [t for t in text.split(",") if t]
 
 
 def load_sources(sources: list[str]) -> list[Sequence]:

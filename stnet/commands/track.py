@@ -13,9 +13,12 @@ from pathlib import Path
 
 from ..atomic import staged_files
 from ..crops import ImageBox
-from ..data import Sequence, read_av163_sequence, read_cav3d_sequence
+from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
+from ..evaluate import ground_truth
 from ..model import load_model
-from ..tracker import TrackerConfig, track_sequence
+from ..plots import MapRecorder, full_image_maps, plot_acoustic_maps, plot_errors, snapshot_frames, snapshots
+from ..schema import write_tracks_schema
+from ..tracker import TrackerConfig, check_box, initial_boxes, track_sequence
 from ..tracks import Track, write_csv, write_json
 from ..viz import grey_frame, plot_tracks, readable_frames, write_overlay
 
@@ -32,6 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_tracker_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--video", action="store_true", help="also write an MP4 overlay")
+    p.add_argument("--maps", action="store_true",
+                   help="with --video, draw the acoustic maps in it (stGCF over the frame, each speaker's vgGCF)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=run)
 
@@ -78,13 +83,22 @@ def parse_boxes(specs: list[str]) -> dict[str, ImageBox] | None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    model = load_model(args.weights)
-    sequence = open_sequence(args.sequence)
-    if args.camera not in sequence.cameras:
-        raise ValueError(f"--camera {args.camera}: the sequence has {', '.join(sequence.cameras)}")
-    tracks = track_sequence(model, sequence, args.camera, parse_boxes(args.init), config=tracker_config(args))
-    with staged_files(args.out) as tmp:  # a failure leaves no partial output
-        files = write_outputs(sequence, args.camera, tracks, tmp, video=args.video)
+    with staged_files(args.out, "--out") as tmp:  # --out checked first; a failure leaves no partial output
+        model = load_model(args.weights)
+        sequence = open_sequence(args.sequence)
+        if args.camera not in sequence.cameras:
+            raise ValueError(f"--camera {args.camera}: the sequence has {', '.join(sequence.cameras)}")
+        config, boxes = tracker_config(args), parse_boxes(args.init)
+        camera = sequence.rig.cameras[args.camera]
+        for speaker, box in (boxes or {}).items():
+            try:
+                check_box(box, camera.width, camera.height)
+            except ValueError as exc:
+                raise ValueError(f"--init {speaker}={','.join(f'{v:g}' for v in box)}: {exc}") from None
+        recorder = map_recorder(sequence, args.camera, boxes, every_frame=args.video and args.maps)
+        tracks = track_sequence(model, sequence, args.camera, boxes, config=config, on_frame=recorder)
+        files = write_outputs(sequence, args.camera, tracks, tmp, video=args.video, recorder=recorder,
+                              video_maps=args.maps, thresholds=(config.theta1, config.theta2))
     summary = {"sequence": sequence.name, "camera": args.camera, "speakers": [t.speaker for t in tracks],
                "frames": int(max(len(t.frames) for t in tracks)),
                "files": [str(args.out / f.name) for f in files],
@@ -96,17 +110,42 @@ def run(args: argparse.Namespace) -> dict:
     return summary
 
 
-def write_outputs(sequence: Sequence, cam: str, tracks: list[Track], out: Path, video: bool = False) -> list[Path]:
-    """The files of a tracked (sequence, camera) in `out`: tracks.csv, tracks.json, trajectories.png and,
-    with `video`, overlay.mp4; returns their paths."""
+def map_recorder(sequence: Sequence, cam: str, boxes: dict | None, every_frame: bool = False) -> MapRecorder:
+    """A `MapRecorder` of the tracker's maps at the frames `acoustic_maps.png` shows (four frames spread from
+    the last speaker's start to the end), or at every frame for a video with maps."""
+    if every_frame:
+        return MapRecorder()
+    first = 0 if boxes else max(f for f, _ in initial_boxes(sequence, cam).values())
+    return MapRecorder(snapshot_frames(first, sequence.num_frames(cam) - 1))
+
+
+def write_outputs(sequence: Sequence, cam: str, tracks: list[Track], out: Path, video: bool = False,
+                  recorder: MapRecorder | None = None, video_maps: bool = False,
+                  thresholds: tuple[float, float] | None = None) -> list[Path]:
+    """The files of a tracked (sequence, camera) in `out` (docs/outputs.md): tracks.csv with its
+    tracks.schema.json, tracks.json, trajectories.png, errors.png (with ground truth), acoustic_maps.png
+    (with the `recorder` of the tracking run) and, with `video`, overlay.mp4 (its maps with `video_maps`);
+    returns their paths. `thresholds`: the tracker's (theta1, theta2), drawn in errors.png."""
     meta = {"sequence": sequence.name, "camera": cam}
-    files = [write_csv(tracks, out / "tracks.csv"), write_json(tracks, out / "tracks.json", **meta)]
+    files = [write_csv(tracks, out / "tracks.csv"), write_tracks_schema(out / "tracks.csv"),
+             write_json(tracks, out / "tracks.json", **meta)]
     truth = {p: g.mouth2d for p, g in sequence.truth(cam).items()}
+    evaluated = ground_truth(sequence, cam)  # the face-box centres the metrics use
+    scored = {p: evaluated.uv[:, k] for k, p in enumerate(evaluated.persons)}
+    title = f"{sequence.name} {cam}"
     start = int(min(t.frames[0] for t in tracks))
     shown = next((img for img in readable_frames(sequence, cam, range(start, sequence.num_frames(cam)))
                   if img is not None), None)  # the first readable frame from the tracks' start
     files.append(plot_tracks(grey_frame(sequence, cam) if shown is None else shown, tracks, sequence.rig, cam,
-                             out / "trajectories.png", truth, title=f"{sequence.name} {cam}"))
+                             out / "trajectories.png", truth, title=title,
+                             truth3d={p: g.mouth3d for p, g in sequence.truth(cam).items()}))
+    if any(t.speaker in scored for t in tracks):
+        files.append(plot_errors(tracks, scored, out / "errors.png", title, thresholds))
+    depths = default_depths(sequence, cam)
+    if recorder is not None and (shots := snapshots(sequence, cam, tracks, depths, recorder, scored)):
+        files.append(plot_acoustic_maps(shots, out / "acoustic_maps.png", f"{title}: acoustic maps"))
     if video:
-        files.append(write_overlay(sequence, cam, tracks, out / "overlay.mp4"))
+        full = full_image_maps(sequence, cam, depths) if video_maps else None
+        files.append(write_overlay(sequence, cam, tracks, out / "overlay.mp4",
+                                   recorder.maps if video_maps and recorder else None, full))
     return files

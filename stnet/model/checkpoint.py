@@ -34,6 +34,8 @@ from .stnet import STNet
 FORMAT = "stnet-checkpoint"
 VERSION = 1
 _MODELS: dict[str, type[STNet] | type[GCFNet]] = {"STNet": STNet, "GCFNet": GCFNet}
+_KINDS = {"STNet": "the whole tracker, from the stnet stage of `stnet train`",
+          "GCFNet": "the audio branch alone, pre-trained by the gcfnet stage of `stnet train`"}
 
 
 class CheckpointError(ValueError):
@@ -89,10 +91,13 @@ def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[
 
 
 def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
-                    overrides: Mapping[str, Any] | None = None) -> STNet | GCFNet:
+                    overrides: Mapping[str, Any] | None = None,
+                    model: type[STNet] | type[GCFNet] | None = None) -> STNet | GCFNet:
     """The model stored in ``path``, built from its own configuration, in eval mode, on the CPU.
 
-    preset: the preset the caller expects; a checkpoint of another preset raises `CheckpointError`.
+    model: the kind the caller expects (`STNet` or `GCFNet`); a checkpoint of the other kind raises
+    `CheckpointError` saying which kind it holds. preset: the preset the caller expects; a checkpoint of
+    another preset raises `CheckpointError`.
     overrides: configuration fields to change that keep the weights' shapes (for example
     ``{"search_sizes": (300, 402, 550), "audio_size": 402}`` to track a ``reference`` model at the
     authors' test sizes); a change that alters a shape raises `CheckpointError` naming the tensors.
@@ -103,9 +108,19 @@ def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
     model_type = _MODELS.get(header["model"])
     if model_type is None:
         raise CheckpointError(f"{path}: unknown model type {header['model']!r}, expected one of {list(_MODELS)}")
-    model = model_type(_stored_config(header, path, overrides))
-    _load_state(model, tensors, path)
-    return model.eval()
+    if model is not None and model_type is not model:
+        raise CheckpointError(f"{path}: holds a {header['model']} ({_KINDS[header['model']]}), expected an "
+                              f"{model.__name__} ({_KINDS[model.__name__]})")
+    config = _stored_config(header, path, overrides)
+    if config.name != header["preset"]:
+        raise CheckpointError(f"{path}: the header's preset {header['preset']!r} and its configuration's name "
+                              f"{config.name!r} differ")
+    try:
+        built = model_type(config)
+    except ValueError as e:  # a configuration the network cannot be built with (e.g. a template under its field)
+        raise CheckpointError(f"{path}: bad configuration ({e})") from None
+    _load_state(built, tensors, path)
+    return built.eval()
 
 
 SHIPPED_WEIGHTS = Path(__file__).parent.parent / "weights" / "stnet-lite.safetensors"
@@ -119,7 +134,7 @@ def load_model(weights: str | os.PathLike[str] | None = None) -> STNet:
         raise FileNotFoundError(f"weights: {path} does not exist" + (
             "; this install ships no trained weights yet: train some with `stnet train` and pass --weights"
             if weights is None else ""))
-    return load_checkpoint(path)  # type: ignore[return-value]
+    return load_checkpoint(path, model=STNet)  # type: ignore[return-value]
 
 
 def _stored_config(header: dict, path: str | os.PathLike[str], overrides: dict | None = None) -> STNetConfig:

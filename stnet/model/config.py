@@ -31,6 +31,22 @@ paper says 3 px; docs/decisions.md, D17). The tracker and the training samples u
 `STNetConfig.gcf_grid_step` checks that a model fits it."""
 
 
+MAX_SIDE = 1024
+"""The largest image side (pixels) a configuration may ask for; the paper's largest is 550. A bound on the
+memory a stored configuration can make the model allocate."""
+
+_INTEGERS: dict[str, int] = {"template_size": MAX_SIDE, "crop_size": MAX_SIDE, "gcf_size": MAX_SIDE,
+                             "audio_size": MAX_SIDE, "gcf_maps": 64, "heads": 64}
+"""Integer fields and their largest value (the smallest is 1)."""
+_REALS: dict[str, tuple[float, float, str]] = {
+    "template_context": (1.0, 8.0, "[]"), "dropout": (0.0, 1.0, "[)"), "xcorr_scale": (0.0, math.inf, "()"),
+    "bn_eps": (0.0, 1.0, "()"), "bn_momentum": (0.0, 1.0, "(]"), "ln_eps": (0.0, 1.0, "()"),
+}
+"""Real fields: (low, high, which ends are included), all finite."""
+_SWITCHES = ("share_mha", "ln_after_sum")
+MAX_CHANNELS = 4096
+
+
 @dataclass(frozen=True)
 class STNetConfig:
     """Sizes (pixels), widths and switches of one STNet.
@@ -89,30 +105,36 @@ class STNetConfig:
     theta_v: float | None = 0.3
 
     def __post_init__(self) -> None:
-        for field in ("search_sizes", "gcf_range", "channels"):  # lists (from JSON or a caller) become tuples
-            object.__setattr__(self, field, tuple(getattr(self, field)))
+        """Check every field's type and range (a configuration may come from a file): ValueError naming it."""
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"STNetConfig.name: expected a non-empty string, got {self.name!r}")
+        for field, high in _INTEGERS.items():
+            _integer(getattr(self, field), field, 1, high)
+        for field, (low, high, ends) in _REALS.items():
+            _real(getattr(self, field), field, low, high, ends)
+        for field in _SWITCHES:
+            if not isinstance(getattr(self, field), bool):
+                raise ValueError(f"STNetConfig.{field}: expected true or false, got {getattr(self, field)!r}")
         for field, choices in _CHOICES.items():
-            if getattr(self, field) not in choices:
+            if not isinstance(getattr(self, field), str) or getattr(self, field) not in choices:
                 raise ValueError(f"STNetConfig.{field}: expected one of {choices}, got {getattr(self, field)!r}")
-        if len(self.channels) != 5 or any(c <= 0 or c % 2 for c in self.channels):
-            raise ValueError(f"STNetConfig.channels: expected 5 positive even widths, got {self.channels}")
-        if self.channels[-1] % self.heads or self.channels[-1] % 4:
-            raise ValueError(
-                f"STNetConfig.channels[-1] = {self.channels[-1]}: expected a multiple of heads = {self.heads} and of 4"
-            )
-        if not self.search_sizes:
-            raise ValueError("STNetConfig.search_sizes: expected at least one size")
-        sizes = {"template_size": self.template_size, "crop_size": self.crop_size, "gcf_size": self.gcf_size,
-                 "audio_size": self.audio_size, "gcf_maps": self.gcf_maps, "heads": self.heads}
-        for field, value in sizes.items():
-            if value < 1:
-                raise ValueError(f"STNetConfig.{field}: expected a positive integer, got {value}")
-        if min(self.search_sizes) < 1:
-            raise ValueError(f"STNetConfig.search_sizes: expected positive sizes, got {self.search_sizes}")
-        if not self.template_context >= 1.0:
-            raise ValueError(f"STNetConfig.template_context: expected >= 1, got {self.template_context}")
-        if not self.gcf_range[0] < self.gcf_range[1]:
-            raise ValueError(f"STNetConfig.gcf_range: expected low < high, got {self.gcf_range}")
+        search = _entries(self.search_sizes, "search_sizes", range(1, 9))
+        for i, size in enumerate(search):
+            _integer(size, f"search_sizes[{i}]", 1, MAX_SIDE)
+        channels = _entries(self.channels, "channels", range(5, 6))
+        if any(_integer(c, f"channels[{i}]", 2, MAX_CHANNELS) % 2 for i, c in enumerate(channels)):
+            raise ValueError(f"STNetConfig.channels: expected even widths (2 groups), got {channels}")
+        if channels[-1] % self.heads or channels[-1] % 4:
+            raise ValueError(f"STNetConfig.channels[-1] = {channels[-1]}: expected a multiple of heads = "
+                             f"{self.heads} and of 4")
+        gcf_range = _entries(self.gcf_range, "gcf_range", range(2, 3))
+        low, high = (_real(v, f"gcf_range[{i}]", -math.inf, math.inf, "()") for i, v in enumerate(gcf_range))
+        if not low < high:
+            raise ValueError(f"STNetConfig.gcf_range: expected low < high, got {gcf_range}")
+        if self.theta_v is not None:
+            _real(self.theta_v, "theta_v", -math.inf, math.inf, "()")
+        for field, value in (("search_sizes", search), ("channels", channels), ("gcf_range", gcf_range)):
+            object.__setattr__(self, field, value)
 
     @property
     def width(self) -> int:
@@ -146,3 +168,27 @@ class STNetConfig:
     def replace(self, **changes: Any) -> STNetConfig:
         """A copy with some fields changed (unknown names raise TypeError)."""
         return dataclasses.replace(self, **changes)
+
+def _integer(value: Any, field: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(f"STNetConfig.{field}: expected an integer in [{low}, {high}], got {value!r}")
+    return value
+
+
+def _real(value: Any, field: str, low: float, high: float, ends: str) -> float:
+    """`value` if it is a finite number inside the interval (`ends`: "[]", "[)", "(]" or "()")."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    if ok:
+        ok = (value >= low if ends[0] == "[" else value > low) and (value <= high if ends[1] == "]" else value < high)
+    if not ok:
+        raise ValueError(f"STNetConfig.{field}: expected a finite number in {ends[0]}{low}, {high}{ends[1]}, "
+                         f"got {value!r}")
+    return float(value)
+
+
+def _entries(value: Any, field: str, lengths: range) -> tuple:
+    """`value` (a list or tuple of `lengths` entries) as a tuple."""
+    if not isinstance(value, (list, tuple)) or len(value) not in lengths:
+        count = f"{lengths.start}" if len(lengths) == 1 else f"{lengths.start} to {lengths.stop - 1}"
+        raise ValueError(f"STNetConfig.{field}: expected a list of {count} entries, got {value!r}")
+    return tuple(value)
