@@ -3,7 +3,7 @@
 For each condition, one scene of it (the `av16.3-sim:robust` test scene of that condition unless
 --seed-offset moves the seed) is simulated (cached under --out), and the baseline of the modality runs
 on every camera: OpenCV's CSRT for vision conditions, the audio-only stGCF peak (`ao`) for audio ones.
-The error of every (frame, person) with ground truth is pooled inside the condition's labelled frames
+The error on the target (person1) in every frame with ground truth is pooled inside its labelled frames
 (phases "on" and "after") and outside every label of that modality; `reverb`, which holds throughout,
 is compared with the same scene without it. In a preset's scene (`meeting`) each of its conditions is
 measured inside its own labels against the frames without labels of its modality. Targets (issue):
@@ -27,6 +27,10 @@ from stnet.evaluate import estimates, ground_truth, run_method
 from stnet.sim import read_conditions, simulate
 from stnet.sim.conditions import CONDITIONS, condition_names
 from stnet.sim.splits import ROBUST_TEST, scene_name
+
+TARGET = "person1"
+"""The person every condition aims at (`Effects.target`); bystanders and twins the conditions add are
+tracked by the baselines but not scored here."""
 
 
 def errors(sequence, cam: str, method: str) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -66,6 +70,8 @@ def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cam
     inside, outside = ([], [], []), ([], [], [])
     for cam in seq.cameras:
         persons, err, half = errors(seq, cam, method)
+        keep = [persons.index(TARGET)]  # the person the conditions aim at (visitors they add are not scored)
+        persons, err, half = [TARGET], err[:, keep], half[:, keep]
         f = len(err)
         mine = np.stack([labels.mask(cam, name, p, f) for p in persons], 1)
         other = np.stack([labels.any_mask(cam, p, f, condition.modality) for p in persons], 1)
@@ -76,9 +82,9 @@ def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cam
         else:
             inside[0].append(err.ravel())
             inside[1].append(half.ravel())
-            _, err2, half2 = errors(read_av163_sequence(twin), cam, method)
-            outside[0].append(err2.ravel())
-            outside[1].append(half2.ravel())
+            persons2, err2, half2 = errors(read_av163_sequence(twin), cam, method)
+            outside[0].append(err2[:, persons2.index(TARGET)])
+            outside[1].append(half2[:, persons2.index(TARGET)])
     where = f"{scenario}/{seed}" + (f" {scene}" if scene else "")
     row = {"condition": name, "modality": condition.modality, "scene": where, "method": method}
     for key, (e, h, _) in (("in", inside), ("out", outside)):

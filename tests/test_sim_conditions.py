@@ -91,7 +91,7 @@ def test_conditions_compose_without_changing_each_other():
     with pytest.raises(ValueError, match="conditions: unknown 'fog'"):
         make_scene("sot-sit", 1, 4.0, conditions="dark,fog")
     with pytest.raises(ValueError, match="needs at least 2 people"):
-        make_scene("sot-sit", 1, 4.0, conditions="look-alike")
+        make_scene("sot-sit", 1, 4.0, conditions="target-silent")
 
 
 # --- vision --------------------------------------------------------------------------------------------------
@@ -221,16 +221,18 @@ def test_blur_softens_the_labelled_frames(rig):
 
 
 def test_look_alikes_dress_alike_and_are_labelled_when_close(rig):
-    scene = make_scene("mot-cross", 3103, 12.0, rig, conditions="look-alike")
-    a, b = scene.people
-    assert a.appearance == b.appearance and a.height == b.height
+    scene = make_scene("sot-stand", 3103, 12.0, rig, conditions="look-alike")
+    target, twin = scene.people
+    assert target.appearance == twin.appearance and target.height == twin.height and twin.speech.total == 0
     frames, truth, labels = _labelled(scene, ["cam3"])
     n = len(frames["cam3"])
     close = labels.mask("cam3", "look-alike", "person1", n, ("on",))
     np.testing.assert_array_equal(close, labels.mask("cam3", "look-alike", "person2", n, ("on",)))
-    centre = [truth["cam3"][p].face_box[:, :2] + truth["cam3"][p].face_box[:, 2:] / 2 for p in ("person1", "person2")]
-    distance = np.linalg.norm(centre[0] - centre[1], axis=1)
-    assert close.any() and distance[close].max() < distance[~close & np.isfinite(distance)].max()
+    box = [truth["cam3"][p].face_box for p in ("person1", "person2")]
+    distance = np.linalg.norm(box[0][:, :2] + box[0][:, 2:] / 2 - box[1][:, :2] - box[1][:, 2:] / 2, axis=1)
+    diagonal = np.maximum(np.hypot(box[0][:, 2], box[0][:, 3]), np.hypot(box[1][:, 2], box[1][:, 3]))
+    assert (distance[close] < 1.5 * diagonal[close]).all() and not (distance[~close] < 1.5 * diagonal[~close]).any()
+    assert close[int(0.4 * n):].sum() >= 1.5 * scene.fps, "the twin crosses in front in the second half"
 
 
 # --- audio ---------------------------------------------------------------------------------------------------

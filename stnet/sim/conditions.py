@@ -8,8 +8,8 @@ CONDITIONS), so adding one never changes the draws of another, and a scene witho
 scenario's own, byte for byte.
 
 Most conditions act in one window in the second half of the scene (after a clean stretch, so that a
-tracker has something to lose); the light, shake and blur windows fall where the target moves (a
-tracker blind to a still target loses nothing); `reverb` holds throughout. Window sizes are module constants below.
+tracker has something to lose); the light, shake, blur and board windows fall where the target moves
+(a tracker blind to a still target loses nothing); `reverb` holds throughout. Window sizes are module constants below.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ COVERED = 0.9
 HEAD_SAMPLES = 96
 """Points on the head ellipsoid tested for coverage (those facing the camera count)."""
 
-INTERFERER_DB = 6.0
+INTERFERER_DB = 10.0
 """`interferer`: level above a talker's speech (both at 1 m)."""
 
 NOISE_SNR_DB = 0.0
@@ -178,10 +178,53 @@ def _flicker_on(view: View) -> dict[str, np.ndarray]:
 
 
 def _look_alike(scene: Scene, rng: np.random.Generator) -> Scene:
-    _need_people(scene, 2, "look-alike")
-    first, second = scene.people[0], scene.people[1]
-    twin = dataclasses.replace(second, appearance=first.appearance, height=first.height)
-    return _with(_replace_person(scene, twin), look_alike=(first.id, second.id))
+    """The target's twin (same clothing, hair, skin, eyes and height; silent) walks in from outside every
+    view, crosses slowly just in front of the still target (0.3 m nearer one camera, from 0.6 m on one
+    side to 0.6 m on the other, at 0.5 m/s), stands there for 2-3 s while the target talks on, and
+    walks out again."""
+    target = _target(scene)
+    cross = 2.4
+    t0 = _still_window(scene, target, rng, cross + 0.4, "look-alike")
+    head = _head_at(scene, target, t0 + cross / 2)
+    ends = None
+    for cam in rng.permutation(list(scene.rig.cameras)):
+        towards = scene.rig.cameras[cam].center.detach().numpy()[:2] - head[:2]
+        u = towards / np.linalg.norm(towards)
+        side = float(rng.choice([-1.0, 1.0])) * np.array([-u[1], u[0]])
+        a, b = head[:2] + 0.3 * u - 0.6 * side, head[:2] + 0.3 * u + 0.6 * side
+        if _clear_of_table(scene, a) and _clear_of_table(scene, b):
+            ends = (a, b)
+            break
+    if ends is None:
+        raise ValueError(f"condition 'look-alike': no room in front of {target.id} (the table is in the way)")
+    hold = rng.uniform(2.0, 3.0)
+    twin = _visitor(scene, rng, ends[0], t0, 0.0, via=(ends[1], 0.5), stay=hold)
+    twin = dataclasses.replace(twin, appearance=target.appearance, height=target.height)
+    return _with(dataclasses.replace(scene, people=(*scene.people, twin)), look_alike=(target.id, twin.id))
+
+
+def _clear_of_table(scene: Scene, floor_xy: np.ndarray) -> bool:
+    """True when the floor point (2,) is at least 0.3 m outside the table."""
+    return bool(np.any(np.abs(floor_xy - _shift(scene)) > np.array(TABLE_HALF) + 0.3))
+
+
+def _visitor(scene: Scene, rng: np.random.Generator, spot: np.ndarray, t0: float, hold: float,
+             via: tuple[np.ndarray, float] | None = None, stay: float = 0.0) -> Person:
+    """A silent person who walks from the exit (outside every view) to the floor point `spot` (2,),
+    arriving 0.2 s before `t0`, stays `hold` + 0.4 s, then (with `via` = (point, speed)) walks slowly to
+    that point and stays `stay` s, and walks back out."""
+    exit_ = table_point(_shift(scene), *WAYPOINTS["exit"])
+    speed = 1.2
+    walk = max(float(np.linalg.norm(spot - exit_)) / speed, 0.3)
+    route = Itinerary(exit_, True, FACING_CAMERAS).pause(max(t0 - 0.2 - walk, 0.05))
+    route.walk(spot, speed=speed).pause(hold + 0.4)
+    if via is not None:
+        route.walk(via[0], speed=via[1]).pause(stay, face=FACING_CAMERAS)
+    route.walk(exit_, speed=speed)
+    route.pause(max(scene.duration - route.t, 0.0) + 1.0)
+    tops = {p.appearance.top for p in scene.people}
+    look = next(look for look in random_looks(rng, 6) if look.top not in tops)
+    return make_person(rng, len(scene.people), look, route, scene.duration, SILENT, 0.3)
 
 
 def _look_alike_on(view: View) -> dict[str, np.ndarray]:
@@ -224,7 +267,6 @@ def _occlusion_person(scene: Scene, rng: np.random.Generator) -> Scene:
     hold = rng.uniform(2.2, 3.0)
     t0 = _still_window(scene, target, rng, hold + 0.4, "occlusion-person")
     head = _head_at(scene, target, t0 + hold / 2)
-    shift = _shift(scene)
     spot = None
     for cam in rng.permutation(list(scene.rig.cameras)):
         centre = scene.rig.cameras[cam].center.detach().numpy()
@@ -232,22 +274,14 @@ def _occlusion_person(scene: Scene, rng: np.random.Generator) -> Scene:
         for distance in (0.9, 0.7, 0.55):
             step = distance / np.linalg.norm(towards[:2])
             candidate = head + step * towards  # on the line from the head to the camera
-            if np.any(np.abs(candidate[:2] - shift) > np.array(TABLE_HALF) + 0.3):
+            if _clear_of_table(scene, candidate[:2]):
                 spot = candidate
                 break
         if spot is not None:
             break
     if spot is None:
         raise ValueError(f"condition 'occlusion-person': the table lies between {target.id} and every camera")
-    exit_ = table_point(shift, *WAYPOINTS["exit"])
-    speed = 1.2
-    walk = max(float(np.linalg.norm(spot[:2] - exit_)) / speed, 0.3)
-    route = Itinerary(exit_, True, FACING_CAMERAS).pause(max(t0 - 0.2 - walk, 0.05))
-    route.walk(spot[:2], speed=speed).pause(hold + 0.4).walk(exit_, speed=speed)
-    route.pause(max(scene.duration - route.t, 0.0) + 1.0)
-    tops = {p.appearance.top for p in scene.people}
-    look = next(look for look in random_looks(rng, 6) if look.top not in tops)
-    bystander = make_person(rng, len(scene.people), look, route, scene.duration, SILENT, 0.3)
+    bystander = _visitor(scene, rng, spot[:2], t0, hold)
     floor = scene.room.floor_z
     for _ in range(2):  # the head's height grows nearly in proportion to the body's
         ratio = (spot[2] - floor) / (_head_at(scene, bystander, t0 + hold / 2)[2] - floor)
@@ -292,12 +326,12 @@ def _occluded_on(people_block: bool, boxes_block: bool) -> Callable[[View], dict
 
 
 def _occlusion_object(scene: Scene, rng: np.random.Generator) -> Scene:
-    """A 0.44 x 0.6 m board slides in front of each camera in turn, 1.2 m from it on the line to the
-    target's head, stays 2-2.6 s and slides out (0.6 s each way)."""
+    """A 0.7 x 0.8 m board slides in front of each camera in turn, 1.2 m from it on the line to the
+    target's head, stays 2-2.6 s and slides out (0.6 s each way), while the target moves."""
     target = _target(scene)
     hold = rng.uniform(2.0, 2.6)
     cams = list(scene.rig.cameras)
-    start = _late(rng, scene.duration, hold + 1.2 + (len(cams) - 1) * 1.0)
+    start = _busy(scene, rng, hold + 1.2 + (len(cams) - 1) * 1.0)
     boxes = list(scene.effects.occluders)
     for k, cam in enumerate(cams):
         t0 = start + k * 1.0 + 0.6
@@ -310,7 +344,7 @@ def _occlusion_object(scene: Scene, rng: np.random.Generator) -> Scene:
         track = Trajectory(np.array([t0 - 0.6, t0, t0 + hold, t0 + hold + 0.6]),
                            np.stack([spot + side, spot, spot, spot - side]))
         color = tuple(float(c) for c in rng.uniform(0.3, 0.8) * np.array([1.0, 0.92, 0.78]))
-        boxes.append(MovingBox(track, np.stack([normal, side, [0.0, 0.0, 1.0]], axis=1), np.array([0.01, 0.22, 0.3]),
+        boxes.append(MovingBox(track, np.stack([normal, side, [0.0, 0.0, 1.0]], axis=1), np.array([0.01, 0.35, 0.4]),
                                color, (t0 - 0.6, t0 + hold + 0.6)))
     return _with(scene, occluders=tuple(boxes))
 
@@ -382,14 +416,18 @@ def _window_on(effect: str) -> Callable[[View], dict[str, np.ndarray]]:
 
 
 def _interferer(scene: Scene, rng: np.random.Generator) -> Scene:
-    """A loudspeaker (or fan) on a sideboard by the camera-side wall, 6 dB louder than a talker, for
-    3-4.5 s; what it plays is drawn (music, speech, fan)."""
+    """A loudspeaker (or fan) on a shelf by the whiteboard wall, in every camera's view and as far from
+    the target as that allows, INTERFERER_DB louder than a talker, for 3-4.5 s; what it plays is drawn
+    (music, speech, fan)."""
     length = rng.uniform(3.0, 4.5)
     start = _late(rng, scene.duration, length)
     shift = _shift(scene)
     table_z = float(scene.rig.mics.positions[:, 2].mean())
-    xy = table_point(shift, -1.3, rng.choice([-0.9, 1.1]) + rng.uniform(-0.2, 0.2))
-    position = np.array([*xy, table_z + 0.15])
+    target = _target(scene).position(np.linspace(0, scene.duration, 20)).mean(0)
+    spots = [np.array([*table_point(shift, 1.7, y), table_z + 0.35]) for y in (-1.4, -0.9, 0.9, 1.4)]
+    seen = [all(bool(c.is_visible(p[None])[0]) for c in scene.rig.cameras.values()) for p in spots]
+    far = sorted(range(len(spots)), key=lambda k: (not seen[k], -np.linalg.norm(spots[k][:2] - target)))
+    position = spots[far[0]] + [0.0, rng.uniform(-0.1, 0.1), 0.0]
     speaker = OrientedBox(position - [0, 0, 0.05], np.eye(3), np.array([0.12, 0.12, 0.2]), "chair")
     room = dataclasses.replace(scene.room, boxes=(*scene.room.boxes, speaker))
     source = Interferer(position, str(rng.choice(KINDS)), ((start, start + length, INTERFERER_DB),),
@@ -451,7 +489,7 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
     Condition("dark", "vision", "the light dims to 6 % (0.8 s), then goes off for 1-3 s", _dark, _dark_on),
     Condition("flicker", "vision", "the light flickers (40-160 ms steps between 2-8 % and 50-100 %) for 2-3 s",
               _flicker, _flicker_on),
-    Condition("look-alike", "vision", "the second person is dressed, coloured and built like the first",
+    Condition("look-alike", "vision", "the target's twin crosses just in front of the still target, stays 2-3 s",
               _look_alike, _look_alike_on),
     Condition("occlusion-person", "vision", "a bystander stands in front of the still target for 2.2-3 s",
               _occlusion_person, _occluded_on(True, False)),

@@ -28,9 +28,9 @@ class SceneSpec(NamedTuple):
 ROBUST_SCENARIOS: dict[str, tuple[str, ...]] = {
     "dark": ("sot-walk", "mot-sit", "sot-sit", "mot-cross", "sot-stand"),
     "flicker": ("sot-walk", "mot-sit", "sot-stand", "mot-three", "mot-cross"),
-    "look-alike": ("mot-cross", "mot-stand", "mot-occlude", "mot-cross", "mot-stand"),
+    "look-alike": ("sot-stand", "mot-stand", "sot-stand", "mot-stand", "sot-stand"),
     "occlusion-person": ("sot-stand", "mot-stand", "sot-stand", "mot-stand", "sot-stand"),
-    "occlusion-object": ("sot-sit", "sot-stand", "mot-sit", "sot2-silent-second", "mot-stand"),
+    "occlusion-object": ("sot-walk", "sot-stand", "mot-sit", "sot2-silent-second", "mot-cross"),
     "out-of-view": ("sot-walk", "sot-stand", "mot-cross", "sot-walk", "mot-stand"),
     "shake": ("sot-walk", "sot-sit", "mot-cross", "mot-sit", "sot-stand"),
     "blur": ("sot-walk", "sot-sit", "mot-sit", "mot-cross", "sot-stand"),
