@@ -24,7 +24,7 @@ def test_demo_tracks_two_speakers_and_writes_everything(tmp_path, capsys):
     assert (tmp_path / "out" / "rig.png").stat().st_size > 10_000
     for name in ("tracks.csv", "tracks.json", "trajectories.png", "overlay.mp4", "metrics.md", "metrics.json"):
         assert (tmp_path / "out" / name).stat().st_size > 0, name
-    assert [r["method"] for r in summary["metrics"]] == ["stnet", "vo", "ao", "gcf", "csrt"]
+    assert [r["method"] for r in summary["metrics"]] == ["stnet", "vo", "ao", "gcf", "csrt", "pf"]
     assert all(r["persons"] == 2 for r in summary["metrics"])
     saved = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert sorted(saved["cameras"]) == ["cam1", "cam2", "cam3"]
