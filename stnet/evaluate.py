@@ -26,10 +26,36 @@ from .baselines import track_csrt, track_gcf3d, track_pf, track_stgcf, track_vis
 from .data import Sequence, default_depths
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
+from .schema import METRIC_UNITS
 from .tracker import TrackerConfig, initial_boxes, track_sequence
 from .tracks import Track
 
 METHODS = ("stnet", "vo", "ao", "gcf", "csrt", "pf")
+
+METHOD_DESCRIPTIONS = {
+    "stnet": "the STNet tracker (audio-visual fusion, the paper's Algorithm 2); 3D = the image estimate "
+             "back-projected at the acoustic peak's depth",
+    "vo": "visual only: the STNet visual branch with the fixed initial template (the paper's VO)",
+    "ao": "audio only: the peak of the full-image stGCF, one estimate per frame for everyone (the paper's AO)",
+    "gcf": "audio only: the peak of the plain GCF on a 10 cm lattice over the room, projected into the camera "
+           "(the paper's GCF localisation row)",
+    "csrt": "OpenCV's CSRT correlation-filter tracker from the same initial face box (a visual peer)",
+    "pf": "an audio-visual particle filter in 3D: colour histograms and the GCF at each particle, fused by "
+          "their reliability (a classical peer, docs/peers.md)",
+}
+"""What each method name in the tables means (the legend of metrics.md and results.md)."""
+
+
+def method_legend(rows: list[dict]) -> str:
+    """Markdown legend of the method names in `rows`, one `- name: description` line each."""
+    names = dict.fromkeys(r["method"] for r in rows)
+    return "Methods:\n\n" + "\n".join(f"- `{m}`: {METHOD_DESCRIPTIONS.get(m, '(no description)')}" for m in names)
+
+
+def metrics_document(rows: list[dict]) -> dict:
+    """The JSON document of score rows: their units, the method legend and the rows."""
+    return {"units": METRIC_UNITS, "methods": {m: METHOD_DESCRIPTIONS.get(m, "") for m in
+                                                dict.fromkeys(r["method"] for r in rows)}, "rows": rows}
 
 
 class Truth(NamedTuple):

@@ -8,9 +8,10 @@ arguments that returns a summary dict (printed as JSON with ``--json``) or an ex
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from importlib import import_module
+
+from ..strict_json import to_json
 
 COMMANDS = ("simulate", "train", "track", "eval", "demo")
 """The sub-commands, in the order `stnet --help` lists them; `stnet.commands.<name>` implements each."""
@@ -38,5 +39,5 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(summary, int):  # the command printed its own output and chose its exit status
         return summary
     if getattr(args, "json", False):
-        print(json.dumps(summary, indent=1, default=str))
+        print(to_json(summary, indent=1))
     return 0

@@ -27,6 +27,7 @@ from torch import Tensor
 from avgeom import __version__
 
 from ..atomic import atomic_path
+from ..strict_json import to_json
 from .audio import GCFNet
 from .config import STNetConfig
 from .stnet import STNet
@@ -60,7 +61,7 @@ def save_checkpoint(model: STNet | GCFNet, path: str | os.PathLike[str], *,
         "metadata": dict(metadata or {}),
     }
     with atomic_path(path) as tmp:
-        save_file(tensors, tmp, metadata={"stnet": json.dumps(header)})
+        save_file(tensors, tmp, metadata={"stnet": to_json(header)})
     return path
 
 

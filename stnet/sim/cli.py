@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..strict_json import to_json
 from .conditions import CONDITIONS, PRESETS
 from .pipeline import simulate, simulate_split
 from .scenarios import SCENARIOS
@@ -95,7 +96,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - start
     if args.json:
         summary = {"sequences": [_summary(p) for p in paths], "elapsed_s": round(elapsed, 3)}
-        print(json.dumps(summary, indent=2, sort_keys=True))
+        print(to_json(summary, indent=2, sort_keys=True))
     else:
         for p in paths:
             print(p)
@@ -110,7 +111,7 @@ def _summary(path: Path) -> dict:
 
 def _list(as_json: bool) -> int:
     if as_json:
-        print(json.dumps({"scenarios": {n: f.__doc__.splitlines()[0] for n, f in SCENARIOS.items()},
+        print(to_json({"scenarios": {n: f.__doc__.splitlines()[0] for n, f in SCENARIOS.items()},
                           "conditions": {c.name: {"modality": c.modality, "summary": c.summary}
                                          for c in CONDITIONS.values()},
                           "presets": {n: list(names) for n, names in PRESETS.items()},

@@ -9,7 +9,6 @@ camera, frame) or by the scene's own draws.
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import sys
@@ -26,6 +25,7 @@ from tqdm import tqdm
 
 from stnet.data.av163 import write_av163_sequence
 
+from ..strict_json import to_json
 from .audio import Acoustics, simulate_audio
 from .body import Body, body, mouth
 from .conditions import condition_labels
@@ -154,7 +154,7 @@ def simulate(
     workers = _default_workers() if workers is None else max(1, int(workers))
     settings = {"rt60_s": rt60, "snr_db": snr_db, "voice": voice, "shutter_s": shutter, "max_order": max_order,
                 "video_offsets_frames": offsets}
-    sidecar = json.dumps(describe(scene, settings), indent=2, sort_keys=True) + "\n"
+    sidecar = to_json(describe(scene, settings), indent=2, sort_keys=True) + "\n"
     truth = ground_truth(scene, frames)
     extra = {f"{name}_simulation.json": sidecar,
              f"{name}{CONDITIONS_SUFFIX}": format_conditions(condition_labels(scene, frames, truth))}

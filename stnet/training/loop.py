@@ -20,7 +20,6 @@ finished epoch and gives the same weights as an uninterrupted run.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -38,6 +37,7 @@ from tqdm import tqdm
 
 from ..atomic import write_text
 from ..model import save_checkpoint
+from ..strict_json import to_json
 from .processes import Processes
 from .reports import validation_figure, write_logs
 from .settings import Stage, StageSettings
@@ -117,7 +117,7 @@ def train_stage(stage: Stage, task: nn.Module, train_set: Dataset, val_set: Data
                "stopped_early": state.stopped_early, "final": state.history[-1] if state.history else None,
                "best": str(out / "best.safetensors"), "processes": pr.world}
     if pr.main:
-        write_text(out / "summary.json", json.dumps(summary, indent=1))
+        write_text(out / "summary.json", to_json(summary, indent=1))
     if pr.world > 1:
         dist.barrier()
     return summary

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -21,6 +20,7 @@ from torch.utils.data import Dataset, Subset
 from ..atomic import write_text
 from ..data import Sequence
 from ..model import STNetConfig
+from ..strict_json import to_json
 from .got10k import PairSet, read_got10k
 from .loop import train_stage
 from .processes import init_processes, seed_everything
@@ -74,7 +74,7 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
             progress=progress, processes=pr,
             metadata={"preset": config.name, "init": {k: str(v) for k, v in init.items()} if stage == "stnet" else {}})
     if pr.main:
-        write_text(out / "train.json", json.dumps(summary, indent=1, default=str))
+        write_text(out / "train.json", to_json(summary, indent=1))
     return summary
 
 

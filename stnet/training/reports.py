@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..atomic import atomic_path, write_text
+from ..strict_json import to_json
 
 
 def write_logs(out: Path, history: list[dict[str, float]]) -> None:
@@ -19,7 +19,7 @@ def write_logs(out: Path, history: list[dict[str, float]]) -> None:
     writer.writeheader()
     writer.writerows(history)
     write_text(out / "log.csv", buf.getvalue())
-    write_text(out / "log.json", json.dumps(history, indent=1))
+    write_text(out / "log.json", to_json(history, indent=1))
 
 
 def validation_figure(path: Path, stage: str, history: list[dict[str, float]], points: np.ndarray) -> None:

@@ -23,7 +23,6 @@ so epochs never recompute vgGCF and a changed setting never reuses stale samples
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import zlib
@@ -43,6 +42,7 @@ from ..atomic import atomic_path
 from ..crops import ImageBox, cut, template
 from ..data import Sequence, default_depths
 from ..model import STNetConfig
+from ..strict_json import to_json
 
 SHARD_VERSION = 1
 _ARRAYS = ("crops", "gcf", "targets", "sizes", "origins", "frames")
@@ -194,7 +194,7 @@ def shard_key(sequence: Sequence, cam: str, person: str, model: STNetConfig, con
     inputs = {k: getattr(model, k) for k in ("template_size", "template_context", "crop_size", "gcf_maps", "gcf_size")}
     spec = {"version": SHARD_VERSION, "sequence": sequence.name, "frames": sequence.num_frames(cam), "cam": cam,
             "person": person, "model": inputs, "samples": asdict(config), "seed": seed}
-    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+    return hashlib.sha256(to_json(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def cache_sequences(sequences: Iterable[Sequence], cache: str | os.PathLike[str], model: STNetConfig,
@@ -226,7 +226,7 @@ def _write_shard(folder: Path, arrays: dict[str, np.ndarray], meta: dict[str, An
     with atomic_path(folder, folder=True) as tmp:
         for name, a in arrays.items():
             np.save(tmp / f"{name}.npy", a, allow_pickle=False)
-        (tmp / "meta.json").write_text(json.dumps({**meta, "version": SHARD_VERSION, "count": len(arrays["frames"])}))
+        (tmp / "meta.json").write_text(to_json({**meta, "version": SHARD_VERSION, "count": len(arrays["frames"])}))
 
 
 class SampleSet(Dataset):

@@ -23,6 +23,7 @@ from torch import nn
 
 from ..atomic import atomic_path
 from ..model import load_weights, read_checkpoint, save_checkpoint
+from ..strict_json import to_json
 from .tasks import trained_network
 
 STATE_FORMAT = "stnet-train-state"
@@ -70,7 +71,7 @@ def save_state(out: Path, task: nn.Module, optimizer: torch.optim.Optimizer,
         "numpy": [kind, pos, has_gauss, gauss], "python": [version, list(py_state), py_gauss],
     }
     with atomic_path(out / "last.state.safetensors") as tmp:
-        save_file(tensors, tmp, metadata={"state": json.dumps(header)})
+        save_file(tensors, tmp, metadata={"state": to_json(header)})
     save_checkpoint(trained_network(task), out / "last.safetensors", metadata=info)
 
 

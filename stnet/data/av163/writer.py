@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -13,6 +12,7 @@ import avgeom
 from avgeom import Rig
 
 from ...atomic import atomic_path
+from ...strict_json import to_json
 from ..files import natural_key
 from ..media import write_image_folder, write_pcm16, write_video_file
 from ..sequence import GroundTruth
@@ -85,7 +85,7 @@ def write_av163_sequence(
                 write_flags(out / files.flags(c, p), gt.visible, gt.speaking)
         for p, (slots, xyz) in mouth3d.items():
             write_mouth3d(out / files.mouth3d(p), slots, xyz, fps)
-        (out / files.info()).write_text(json.dumps(
+        (out / files.info()).write_text(to_json(
             {"layout": "AV16.3", "written_by": "stnet", "rig": _stored_rig(rig_name_or_folder, out),
              "audio_start_timecode_s": audio_start}, indent=2, sort_keys=True) + "\n")
         for file_name, text in (extra_files or {}).items():
