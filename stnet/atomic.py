@@ -18,10 +18,19 @@ from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
+from .strict_json import to_json
+
 
 def _temporary(target: Path) -> Path:
     """A fresh hidden name beside `target`."""
     return target.with_name(f".{target.stem}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}")
+
+
+def _umask() -> int:
+    """The process's file-creation mask."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _remove(path: Path) -> None:
@@ -51,6 +60,8 @@ def atomic_path(target: str | os.PathLike[str], *, folder: bool = False, overwri
         yield tmp
         if folder and target.is_dir():
             shutil.rmtree(target)
+        if not folder:  # normal permissions whatever the writer chose (safetensors makes its files -rw-------)
+            tmp.chmod(0o666 & ~_umask())
         os.replace(tmp, target)
     finally:
         _remove(tmp)
@@ -149,7 +160,7 @@ def _replace_outputs(staged: Path, folder: Path) -> None:
                 os.replace(path, aside / name)
         for name in names:
             os.replace(staged / name, folder / name)
-        write_text(folder / OUTPUTS_LIST, json.dumps({"written_by": "stnet", "outputs": names}, indent=1) + "\n")
+        write_text(folder / OUTPUTS_LIST, to_json({"written_by": "stnet", "outputs": names}, indent=1) + "\n")
     finally:
         _remove(aside)
 

@@ -1,14 +1,14 @@
 """Track results: one speaker's estimates on one camera, and their CSV / JSON files.
 
 CSV columns: frame, time, speaker, u, v, x, y, z, quality, state (one row per frame and speaker; pixels
-0-based, world metres, empty cells where a value does not exist, e.g. no 3D for an image-only method).
+0-based, world metres, seconds on the audio clock, empty cells where a value does not exist, e.g. no 3D for
+an image-only method); `stnet.schema.write_tracks_schema` writes their description beside the CSV.
 Files are written atomically (`stnet.atomic`), so an interrupted run never leaves a partial file.
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -16,7 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+from avgeom import __version__
+
 from .atomic import atomic_path, write_text
+from .data.files import DataFormatError, number
+from .schema import TRACK_UNITS
+from .strict_json import to_json
 
 COLUMNS = ["frame", "time", "speaker", "u", "v", "x", "y", "z", "quality", "state"]
 
@@ -66,36 +71,38 @@ def write_csv(tracks: Iterable[Track], path: str | Path) -> Path:
 
 
 def read_csv(path: str | Path) -> list[Track]:
+    """The tracks of a file `write_csv` wrote; a malformed file raises `DataFormatError` naming it and the line."""
     path = Path(path)
-    rows: dict[str, list[list[str]]] = {}
-    with path.open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header != COLUMNS:
-            raise ValueError(f"{path}: expected the columns {','.join(COLUMNS)}, got {header}")
-        for lineno, row in enumerate(reader, start=2):
-            if len(row) != len(COLUMNS):
-                raise ValueError(f"{path}: line {lineno}: expected {len(COLUMNS)} fields, got {len(row)}")
-            rows.setdefault(row[2], []).append(row)
-
-    def num(col: list[str]) -> np.ndarray:
-        return np.array([float(v) if v else np.nan for v in col])
-
+    rows: dict[str, list[list[float]]] = {}
+    states: dict[str, list[str]] = {}
+    try:
+        with path.open(newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header != COLUMNS:
+                raise DataFormatError(path, f"expected the columns {','.join(COLUMNS)}, got {header}", 1)
+            for line, row in enumerate(reader, start=2):
+                if len(row) != len(COLUMNS):
+                    raise DataFormatError(path, f"expected {len(COLUMNS)} fields, got {len(row)}", line)
+                values = [number(path, line, "frame", row[0], int), number(path, line, "time", row[1])]
+                values += [number(path, line, name, text) if text else math.nan
+                           for name, text in zip(COLUMNS[3:9], row[3:9])]
+                rows.setdefault(row[2], []).append(values)
+                states.setdefault(row[2], []).append(row[9])
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise DataFormatError(path, f"not a CSV text file ({exc})") from None
     out = []
-    for speaker, rs in rows.items():
-        cols = list(zip(*rs))
-        out.append(Track(speaker, num(cols[0]).astype(int), num(cols[1]), np.stack([num(cols[3]), num(cols[4])], -1),
-                         np.stack([num(cols[5]), num(cols[6]), num(cols[7])], -1), num(cols[8]), list(cols[9])))
+    for speaker, values in rows.items():
+        a = np.array(values, dtype=np.float64)
+        out.append(Track(speaker, a[:, 0].astype(int), a[:, 1], a[:, 2:4], a[:, 4:7], a[:, 7], states[speaker]))
     return out
 
 
 def write_json(tracks: Iterable[Track], path: str | Path, **meta: object) -> Path:
-    """JSON: {"meta": ..., "tracks": [{speaker, frames, times, uv, xyz, quality, state}]}, NaN as null."""
-    def clean(a: np.ndarray) -> list:
-        return [None if isinstance(v, float) and not math.isfinite(v) else v for v in a.tolist()] if a.ndim == 1 \
-            else [clean(r) for r in a]
-
-    doc = {"meta": meta, "tracks": [
-        {"speaker": t.speaker, "frames": t.frames.tolist(), "times": clean(t.times), "uv": clean(t.uv),
-         "xyz": clean(t.xyz), "quality": clean(t.quality), "state": t.state} for t in tracks]}
-    return write_text(path, json.dumps(doc, default=str) + "\n")
+    """JSON: {"units": ..., "package_version": ..., "meta": ..., "tracks": [{speaker, frames, times, uv, xyz,
+    quality, state}]}, NaN as null; "units" states each array's unit and frame (`stnet.schema.TRACK_UNITS`);
+    "package_version" is the stnet-av version that wrote it."""
+    doc = {"units": TRACK_UNITS, "package_version": __version__, "meta": meta, "tracks": [
+        {"speaker": t.speaker, "frames": t.frames, "times": t.times, "uv": t.uv, "xyz": t.xyz,
+         "quality": t.quality, "state": t.state} for t in tracks]}
+    return write_text(path, to_json(doc) + "\n")

@@ -210,6 +210,7 @@ def test_reader_is_lazy(written, monkeypatch):
         raise AssertionError("read too early")
 
     monkeypatch.setattr(cv2, "imread", refuse)
+    monkeypatch.setattr(cv2, "imdecode", refuse)
     monkeypatch.setattr(sf, "read", refuse)
     seq = read_av163_sequence(written)
     seq.truth("cam1")
@@ -303,8 +304,9 @@ def test_mismatched_audio_and_video_are_named(corpus_copy):
         read_av163_sequence(corpus_copy)
     sf.write(wav, np.zeros(FS, dtype=np.int16), FS, subtype="PCM_16")
     (corpus_copy / files.jpg_folder(3) / "img" / "000006.jpg").unlink()
-    with pytest.raises(DataFormatError, match=rf"img: 5 frames, but {files.timings(3)} has 6 timecodes"):
-        read_av163_sequence(corpus_copy)
+    seq = read_av163_sequence(corpus_copy)  # frames go by their number: 000006.jpg is frame 5, missing
+    with pytest.raises(DataFormatError, match="frame 5: its image file is missing"):
+        seq.frame("cam3", 5)
 
 
 def test_malformed_ground_truth_is_named(corpus_copy):
@@ -365,13 +367,19 @@ def test_writer_refuses_to_overwrite_unless_asked(tmp_path, scene):
 # --- the paper's tables and the sync check ---------------------------------------------------------------------
 
 def test_tables():
-    assert tables.start_end("seq08-1p-0100", "cam1") == (33, 514)
-    assert tables.paper_lag("seq24-2p-0111", "cam2") == -0.28
-    assert tables.paper_lag("seq45", "cam3") == 3.72
+    # the reference code's lag of seq24 agrees with the one derived from the corpus timecodes
+    assert tables.paper_lag("seq24-2p-0111", "cam2") == tables.TIMECODE_LAG_FRAMES["seq24"][1] / 25
     with pytest.raises(KeyError, match="no entry for seq25"):
         tables.paper_lag("seq25-2p-0111", "cam1")
     for key, (start, end) in tables.START_END.items():
         assert all(0 < s < e for s, e in zip(start, end)), key
+        assert tables.start_end(key, "cam2") == (start[1] - 1, end[1] - 1)  # published 1-based, returned 0-based
+    # a training sequence is tracked over one stretch of audio time on all three cameras, so frame + lag
+    # is the same on each; seq02's is not, because its cam2 and cam3 lags are seq01's (docs/decisions.md, B18)
+    for key in ("seq01", "seq03", "seq18"):
+        for frames in tables.START_END[key]:
+            assert len({f + lag for f, lag in zip(frames, tables.LAG_FRAMES[key])}) == 1, key
+    assert len({f + lag for f, lag in zip(tables.START_END["seq02"][0], tables.LAG_FRAMES["seq02"])}) == 3
 
 
 def test_sync_check_agrees_on_seq24_and_flags_seq02(written, tmp_path, scene):

@@ -28,7 +28,7 @@ def test_csv_round_trip(tmp_path):
         np.testing.assert_allclose(a.xyz, b.xyz, rtol=1e-5)
         np.testing.assert_allclose(a.quality, b.quality, rtol=1e-6)
         assert a.state == b.state and np.array_equal(a.frames, b.frames)
-    assert not list(tmp_path.glob("*.partial"))
+    assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]  # no temporary file left beside it
 
 
 def test_json_has_nulls_not_nan(tmp_path):
@@ -41,5 +41,5 @@ def test_bad_track_and_file(tmp_path):
     with pytest.raises(ValueError, match=r"Track\.state"):
         Track("p", np.arange(2), np.zeros(2), np.zeros((2, 2)), state=["track"])
     (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
-    with pytest.raises(ValueError, match=r"bad\.csv: expected the columns"):
+    with pytest.raises(ValueError, match=r"bad\.csv, line 1: expected the columns"):
         read_csv(tmp_path / "bad.csv")

@@ -21,6 +21,7 @@ of the camera); face boxes and speaking activity are unknown (NaN).
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from pathlib import Path
 
@@ -55,13 +56,23 @@ def read_sync(path: Path, sequence: int) -> Cav3dSync:
     for line, f in read_rows(path, 6):
         if number(path, line, "sequence (column 1)", f[0]) != sequence:
             continue
-        first, last = (int(number(path, line, f"column {i + 1}", f[i])) for i in (1, 2))
+        first, last = (_whole(path, line, i, f[i]) for i in (1, 2))
         start, end = (float(number(path, line, f"column {i + 1}", f[i])) for i in (4, 5))
-        tracked = tuple(int(number(path, line, f"column {i + 1}", f[i])) for i in (7, 8)) if len(f) >= 9 else None
+        if not (math.isfinite(start) and math.isfinite(end)):
+            raise DataFormatError(path, f"columns 5-6: expected audio times in seconds, got {f[4]!r}, {f[5]!r}", line)
+        tracked = tuple(_whole(path, line, i, f[i]) for i in (7, 8)) if len(f) >= 9 else None
         if last < first:
             raise DataFormatError(path, f"video frames {first}..{last}: the last precedes the first", line)
         return Cav3dSync(first, last, start, end, tracked)
     raise DataFormatError(path, f"no row for sequence {sequence} (column 1)")
+
+
+def _whole(path: Path, line: int, i: int, text: str) -> int:
+    """Field i (0-based) of a sync row: a whole frame number."""
+    value = number(path, line, f"column {i + 1}", text)
+    if not (math.isfinite(value) and value == int(value)):
+        raise DataFormatError(path, f"column {i + 1}: expected a whole frame number, got {text!r}", line)
+    return int(value)
 
 
 def read_cav3d_mouth3d(path: Path) -> np.ndarray:
@@ -102,7 +113,7 @@ def read_cav3d_sequence(
         raise MissingFilesError(root, missing)
 
     sync = read_sync(sync_path, num)
-    sound = WavAudio([wav])
+    sound = WavAudio([wav], fs=rig.fs)
     if sound.num_channels != len(rig.mics):
         raise DataFormatError(wav, f"{sound.num_channels} channels, but the calibration has {len(rig.mics)} mics")
     numbers = np.array([_frame_number(p) for p in images], dtype=np.int64)

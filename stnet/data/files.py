@@ -6,6 +6,7 @@ so that writing a float and reading it back gives the same float, bit for bit.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterator
 from decimal import Context, Decimal, InvalidOperation
@@ -111,11 +112,15 @@ def read_rows(path: Path, min_fields: int, header: str | None = None) -> Iterato
 
 
 def number(path: Path, line: int, field: str, text: str, kind: type = float, delta: int = 0) -> float | int:
-    """Parse one field, naming the file, line and field on failure; `delta` shifts floats exactly."""
+    """Parse one field, naming the file, line and field on failure; `delta` shifts floats exactly. A float
+    may be nan (unknown), never infinite."""
     try:
         if kind is int:
             return int(text)
-        return parse_shifted(text, delta) if delta else float(text)
+        value = parse_shifted(text, delta) if delta else float(text)
     except ValueError:
         raise DataFormatError(path, f"{field}: expected {'an integer' if kind is int else 'a number'}, "
                               f"got {text!r}", line) from None
+    if math.isinf(value):
+        raise DataFormatError(path, f"{field}: expected a finite number (or nan), got {text!r}", line)
+    return value

@@ -47,9 +47,13 @@ class AudioSource(ABC):
 
 
 class WavAudio(AudioSource):
-    """The channels of one or more wav files of equal rate and length, in file order, read on demand."""
+    """The channels of one or more wav files of equal rate and length, in file order, read on demand.
 
-    def __init__(self, paths: Sequence[Path]) -> None:
+    fs: the rate (Hz) every file must have, e.g. the rig's; None: the first file's. A file that cannot be
+    read, or holds a NaN or infinite sample in a window read, raises `DataFormatError` naming it.
+    """
+
+    def __init__(self, paths: Sequence[Path], fs: int | None = None) -> None:
         if not paths:
             raise ValueError("paths: expected at least one wav file")
         infos = []
@@ -59,25 +63,36 @@ class WavAudio(AudioSource):
             except (RuntimeError, sf.LibsndfileError) as exc:
                 raise DataFormatError(path, f"not a readable sound file ({exc})") from None
         first = infos[0]
+        rate, source = (first.samplerate, f"as in {paths[0].name}") if fs is None else (fs, "(the rig's)")
         for path, info in zip(paths, infos):
-            if info.samplerate != first.samplerate:
-                raise DataFormatError(path, f"sample rate {info.samplerate} Hz, expected {first.samplerate} Hz "
-                                      f"as in {paths[0].name}")
+            if info.samplerate != rate:
+                raise DataFormatError(path, f"sample rate {info.samplerate} Hz, expected {rate} Hz {source}; "
+                                      "resample the audio")
             if info.frames != first.frames:
                 raise DataFormatError(path, f"{info.frames} samples, expected {first.frames} as in {paths[0].name}")
+            if info.channels < 1:
+                raise DataFormatError(path, f"{info.channels} channels, expected at least one")
         self.paths = list(paths)
-        self._channels = [info.channels for info in infos]
-        self.fs = int(first.samplerate)
-        self.num_channels = sum(self._channels)
+        self.channels = [int(info.channels) for info in infos]  # of each file, in file order
+        self.fs = int(rate)
+        self.num_channels = sum(self.channels)
         self.num_samples = int(first.frames)
 
     def _read_inside(self, start: int, stop: int) -> np.ndarray:
         out = np.empty((self.num_channels, stop - start), dtype=np.float32)
         row = 0
-        for path, channels in zip(self.paths, self._channels):
-            data = sf.read(str(path), frames=stop - start, start=start, dtype="float32", always_2d=True)[0]
-            if data.shape[0] != stop - start:
+        for path, channels in zip(self.paths, self.channels):
+            try:
+                data = sf.read(str(path), frames=stop - start, start=start, dtype="float32", always_2d=True)[0]
+            except (RuntimeError, sf.LibsndfileError) as exc:
+                raise DataFormatError(path, f"cannot read samples {start}..{stop} ({exc})") from None
+            if data.shape != (stop - start, channels):
                 raise DataFormatError(path, f"truncated: read {data.shape[0]} of {stop - start} samples at {start}")
+            bad = ~np.isfinite(data)
+            if bad.any():
+                k, c = np.argwhere(bad)[0]
+                raise DataFormatError(path, f"sample {start + k} of channel {c} is {data[k, c]}: expected finite "
+                                      "samples")
             out[row:row + channels] = data.T
             row += channels
         return out
@@ -133,20 +148,61 @@ class FrameSource(ABC):
 
 
 class ImageFolderFrames(FrameSource):
-    """One image file per frame, in the given order."""
+    """One image file per frame: `files[k]` is frame k, None where a frame is missing (reading it raises).
 
-    def __init__(self, folder: Path, files: Sequence[Path]) -> None:
+    A JPEG file must be whole: one cut short (no end-of-image marker) raises `DataFormatError`, although
+    OpenCV would decode it with a grey lower part.
+    """
+
+    def __init__(self, folder: Path, files: Sequence[Path | None]) -> None:
         self.path = folder
         self.files = list(files)
+
+    @classmethod
+    def numbered(cls, folder: Path, files: Sequence[Path], count: int, first: int = 1) -> ImageFolderFrames:
+        """`count` frames addressed by the number each file is named with (``000008.jpg``: number 8), number
+        `first` being frame 0: a number without a file is a missing frame, not a shift of the later ones.
+        A name that is no number, a number outside [first, first + count) or two files with one number
+        raise `DataFormatError`."""
+        frames: list[Path | None] = [None] * count
+        for path in files:
+            if not path.stem.isdigit():
+                raise DataFormatError(path, "expected a frame number as the file name, e.g. 000001.jpg")
+            k = int(path.stem) - first
+            if not 0 <= k < count:
+                raise DataFormatError(path, f"frame number {int(path.stem)} outside {first}..{first + count - 1}, "
+                                      f"the {count} frames the timings list")
+            if frames[k] is not None:
+                raise DataFormatError(path, f"frame number {int(path.stem)} also names {frames[k]}")
+            frames[k] = path
+        return cls(folder, frames)
 
     def __len__(self) -> int:
         return len(self.files)
 
     def _read(self, index: int) -> np.ndarray:
-        image = cv2.imread(str(self.files[index]), cv2.IMREAD_COLOR)
+        path = self.files[index]
+        if path is None:
+            raise DataFormatError(self.path, f"frame {index}: its image file is missing")
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise DataFormatError(path, f"cannot read ({exc.strerror})") from None
+        if path.suffix.lower() in (".jpg", ".jpeg"):
+            _check_jpeg(path, data)
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
         if image is None:
-            raise DataFormatError(self.files[index], "not a readable image")
+            raise DataFormatError(path, "not a readable image")
         return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def _check_jpeg(path: Path, data: bytes) -> None:
+    """Raise unless `data` starts with the JPEG start-of-image marker and ends (zero padding aside) with
+    its end-of-image marker."""
+    if not data.startswith(b"\xff\xd8"):
+        raise DataFormatError(path, "not a JPEG file (no start-of-image marker)")
+    if not data.rstrip(b"\x00").endswith(b"\xff\xd9"):
+        raise DataFormatError(path, "truncated JPEG: no end-of-image marker (the file was cut short)")
 
 
 class VideoFileFrames(FrameSource):

@@ -131,8 +131,9 @@ class STNetConfig:
         low, high = (_real(v, f"gcf_range[{i}]", -math.inf, math.inf, "()") for i, v in enumerate(gcf_range))
         if not low < high:
             raise ValueError(f"STNetConfig.gcf_range: expected low < high, got {gcf_range}")
-        if self.theta_v is not None:
-            _real(self.theta_v, "theta_v", -math.inf, math.inf, "()")
+        if self.theta_v is not None and (isinstance(self.theta_v, bool) or not isinstance(self.theta_v, (int, float))
+                                         or math.isnan(self.theta_v)):  # +-inf: O_t never / always present
+            raise ValueError(f"STNetConfig.theta_v: expected a number (not NaN) or None, got {self.theta_v!r}")
         for field, value in (("search_sizes", search), ("channels", channels), ("gcf_range", gcf_range)):
             object.__setattr__(self, field, value)
 

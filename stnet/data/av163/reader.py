@@ -12,6 +12,7 @@ import torch
 import avgeom
 from avgeom import Rig
 
+from ...atomic import plain_name
 from ..files import DataFormatError, FileIndex, MissingFilesError, natural_key
 from ..media import FrameSource, ImageFolderFrames, VideoFileFrames, WavAudio
 from ..sequence import GroundTruth, StoredSequence
@@ -54,16 +55,27 @@ def read_av163_sequence(
     info_path = index.find(files.info())
     info = _read_info(info_path) if info_path else {}
     if not isinstance(rig, Rig):
-        rig = avgeom.load_rig(_rig_location(rig, info, info_path.parent if info_path else folder))
+        rig = avgeom.load_rig(_rig_location(rig, info, info_path, folder))
     fps = integer_fps(rig.fps)
-    start = float(info.get("audio_start_timecode_s", AUDIO_START_S) if audio_start is None else audio_start)
-    start_frames = whole_frames(start, fps, "audio_start")
+    if audio_start is None:
+        start = _stored_audio_start(info, info_path)
+        try:
+            start_frames = whole_frames(start, fps, "audio_start_timecode_s")
+        except ValueError as exc:
+            raise DataFormatError(info_path or folder, str(exc)) from None
+    else:
+        start = float(audio_start)
+        start_frames = whole_frames(start, fps, "audio_start")
     drop = info_path is None if drop_outside_room is None else drop_outside_room
 
     numbers = sorted(int(m.group(1)) for m in index.matching(rf"{re.escape(name)}_timings_cam(\d+)").values())
     cams = {f"cam{c}": c for c in numbers}
     missing = [] if cams else [files.timings(numbered(cam, "cam", "rig camera")) for cam in rig.cameras]
     wavs = [index.find(files.wav(ch)) for ch in range(len(rig.mics))]
+    found = index.matching(rf"{re.escape(name)}_array\d+_mic\d+\.wav")
+    if len(found) > len(rig.mics):
+        raise DataFormatError(folder, f"{len(found)} microphone wav files ({name}_array<a>_mic<k>.wav), but the rig "
+                              f"{rig.name or ''} has {len(rig.mics)} microphones: pass the rig they were recorded with")
     missing += [files.wav(ch) for ch, p in enumerate(wavs) if p is None]
     videos = {}
     for cam, c in cams.items():
@@ -77,9 +89,13 @@ def read_av163_sequence(
     if missing:
         raise MissingFilesError(folder, missing)
 
-    audio = WavAudio(wavs)
+    audio = WavAudio(wavs, fs=rig.fs)
+    for path, channels in zip(wavs, audio.channels):
+        if channels != 1:
+            raise DataFormatError(path, f"{channels} channels, expected a mono file (one file per microphone)")
     timecodes = {cam: read_timings(index.find(files.timings(c)), fps) for cam, c in cams.items()}
     for cam, c in cams.items():
+        videos[cam] = _by_number(videos[cam], len(timecodes[cam]))
         if len(videos[cam]) != len(timecodes[cam]):
             raise DataFormatError(videos[cam].path, f"{len(videos[cam])} frames, but {files.timings(c)} has "
                                   f"{len(timecodes[cam])} timecodes")
@@ -99,11 +115,45 @@ def _read_info(path: Path) -> dict:
     return info
 
 
-def _rig_location(rig: str | Path | None, info: dict, folder: Path) -> str | Path:
+MAX_AUDIO_START_S = 360000.0
+"""The latest audio start the sidecar may give, seconds on the timecode clock (100 hours)."""
+
+
+def _rig_location(rig: str | Path | None, info: dict, info_path: Path | None, folder: Path) -> str | Path:
+    """`rig` when given, else the sidecar's: a built-in rig name, or a calibration folder beside the
+    sidecar inside the sequence folder (nothing outside it: the name is one plain path component)."""
     if rig is not None:
         return rig
+    if info_path is None:
+        return "av16.3"
     stored = info.get("rig", "av16.3")
-    return stored if avgeom.rig_name(stored) else folder / stored
+    if isinstance(stored, str) and avgeom.rig_name(stored):
+        return stored
+    expected = f"a built-in rig ({', '.join(avgeom.BUILT_IN_RIGS)}) or a calibration folder inside {folder}"
+    try:
+        location = info_path.parent / plain_name(stored, "rig")
+    except ValueError as exc:
+        raise DataFormatError(info_path, f"{exc}: {expected}") from None
+    if not location.is_dir() or not location.resolve().is_relative_to(folder.resolve()):
+        raise DataFormatError(info_path, f"rig: {stored!r} is neither {expected}")
+    return location
+
+
+def _stored_audio_start(info: dict, info_path: Path | None) -> float:
+    """The sidecar's audio start (seconds on the timecode clock), checked; `AUDIO_START_S` without one."""
+    value = info.get("audio_start_timecode_s", AUDIO_START_S)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= MAX_AUDIO_START_S:
+        raise DataFormatError(info_path or "", f"audio_start_timecode_s: expected seconds in [0, "
+                              f"{MAX_AUDIO_START_S:g}], got {value!r}")
+    return float(value)
+
+
+def _by_number(source: FrameSource, count: int) -> FrameSource:
+    """An image folder whose files are all named by number, addressed by those numbers (1-based, the
+    writer's and ffmpeg's): a gap is a missing frame, not a shift. Other sources as they are."""
+    if isinstance(source, ImageFolderFrames) and all(p is not None and p.stem.isdigit() for p in source.files):
+        return ImageFolderFrames.numbered(source.path, [p for p in source.files if p is not None], count, first=1)
+    return source
 
 
 def _video_source(index: FileIndex, files: Av163Files, c: int, video: str) -> FrameSource | None:
