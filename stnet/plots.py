@@ -54,7 +54,7 @@ def plot_errors(tracks: Sequence[Track], truth: Mapping[str, np.ndarray], path: 
         error = np.linalg.norm(tr.uv - gt[tr.frames], axis=-1) if gt is not None else np.full(len(tr.frames), np.nan)
         ax.plot(tr.times, error, color="tab:blue", lw=1.2, label="image error (px)")
         finite = error[np.isfinite(error)]
-        top = max(10.0, float(np.percentile(finite, 99)) * 1.1) if finite.size else 10.0
+        top = max(10.0, float(finite.max()) * 1.05) if finite.size else 10.0
         ax.set_ylim(-0.16 * top, top)  # room below 0 for the state strip
         ax.set_ylabel("error (px)", color="tab:blue")
         mean = f", mean {finite.mean():.1f} px" if finite.size else ", no ground truth"
@@ -69,9 +69,9 @@ def plot_errors(tracks: Sequence[Track], truth: Mapping[str, np.ndarray], path: 
                 ax.broken_barh(spans, (-0.14 * top, 0.1 * top), color=colour, lw=0)
         q = ax.twinx()
         q.plot(tr.times, tr.quality, color="tab:gray", lw=0.9, alpha=0.9, label="quality q")
-        for theta, name in zip(thresholds or (), ("θ1 update", "θ2 reset")):
+        for theta, name, dy in zip(thresholds or (), ("θ1 update", "θ2 reset"), (2, -9)):
             q.axhline(theta, color="tab:gray", ls="--", lw=0.7)
-            q.annotate(name, (tr.times[0], theta), xytext=(2, 2), textcoords="offset points", fontsize=7,
+            q.annotate(name, (tr.times[0], theta), xytext=(2, dy), textcoords="offset points", fontsize=7,
                        color="tab:gray")
         q.set_ylim(-0.16, 1.0)
         q.set_ylabel("quality q", color="tab:gray")
@@ -205,7 +205,7 @@ def snapshots(sequence: Recording, cam: str, tracks: Sequence[Track], depths: An
         kept = [kept[i] for i in snapshot_frames(0, len(kept) - 1, SNAPSHOTS)]
     full = {i: m for i, m in enumerate(full_image_maps(sequence, cam, depths, kept)) if m is not None}
     out = []
-    for frame in sorted(set(full) & kept):
+    for frame in sorted(set(full) & set(kept)):
         speakers = {}
         for tr in tracks:
             rows = np.flatnonzero(tr.frames == frame)
