@@ -271,3 +271,23 @@ def test_outputs_are_strict_json(tmp_path, blobs):
     assert main(track(blobs, out)) == 0
     assert "nan" not in (out / "tracks.csv").read_text().lower()
     json.loads((out / "tracks.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in tracks.json"))
+
+
+def test_a_writer_that_fails_half_way_leaves_no_partial_file(tmp_path):
+    from stnet.tracks import Track, write_csv
+
+    def tracks():
+        yield Track("p", [0, 1], [0.0, 0.04], [[1, 2], [3, 4]])
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_csv(tracks(), tmp_path / "tracks.csv")
+    assert list(tmp_path.iterdir()) == []  # no tracks.csv.partial
+
+
+@pytest.mark.parametrize("duration", ["1e6", "0", "nan", "-1"])
+def test_demo_duration_is_bounded(tmp_path, monkeypatch, capsys, duration):
+    _refuse_work(monkeypatch)
+    assert main(["demo", "--duration", duration, "--out", str(tmp_path / "out")]) == 2
+    assert "--duration" in error_line(capsys)
+    assert not (tmp_path / "out").exists()

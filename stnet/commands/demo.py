@@ -26,6 +26,8 @@ from ..viz import plot_rig
 from .track import map_recorder, write_outputs
 
 DEFAULT_OUT = "demo-output"
+MAX_DURATION_S = 60.0
+"""The longest demonstration scene, seconds (its audio and frames are simulated in memory)."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,12 +36,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT})")
     p.add_argument("--sequence", default="seq24", help="whose depth lists to draw (default: seq24)")
     p.add_argument("--camera", default="cam1", help="camera to track on (default: cam1)")
-    p.add_argument("--duration", type=float, default=6.0, help="seconds of simulated scene (default: 6)")
+    p.add_argument("--duration", type=float, default=6.0, help="seconds of simulated scene (default: 6, at most 60)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> dict:
+    if not 0 < args.duration <= MAX_DURATION_S:  # the scene is held in memory: the user's number is bounded
+        raise ValueError(f"--duration: expected seconds in (0, {MAX_DURATION_S:g}], got {args.duration:g}")
     final = Path(args.out)
     with staged_files(final, "--out") as out:  # --out checked first; a failure leaves no partial output
         summary = _demo(args, out, final)
@@ -57,6 +61,9 @@ def _demo(args: argparse.Namespace, out: Path, final: Path) -> dict:
 
     step(1, "the AV16.3 rig and its depth planes")
     rig = avgeom.load_rig("av16.3")
+    if avgeom.sequence_key(args.sequence) not in rig.sessions:  # rig.depths would fall back to seq24's lists
+        raise ValueError(f"--sequence {args.sequence}: not an AV16.3 sequence; expected one of "
+                         f"{', '.join(sorted(rig.sessions))}")
     summary: dict = {"rig": "av16.3", "sequence": args.sequence, "cameras": {}}
     depths = {}
     for name, cam in rig.cameras.items():
