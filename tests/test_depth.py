@@ -262,3 +262,17 @@ def test_depth_track_restarts_when_the_image_track_jumps(rig):
         track.update(pooled_gcc(_window(rig, p, 1)), uv, 0.04 * k)
     xyz, _, trusted = track.update(pooled_gcc(_window(rig, p2, 2)), uv2, 0.12)  # the image track jumped
     assert trusted and np.linalg.norm(xyz - p2) < 0.05
+
+
+def test_depth_option_reaches_the_tracker_config():
+    import argparse
+
+    from stnet.commands.track import add_tracker_options, tracker_config
+    from stnet.tracker import TrackerConfig
+
+    parser = argparse.ArgumentParser()
+    add_tracker_options(parser)
+    assert tracker_config(parser.parse_args([])).depth == "ray"
+    assert tracker_config(parser.parse_args(["--depth", "dkmax"])).depth == "dkmax"
+    with pytest.raises(ValueError, match="depth"):
+        TrackerConfig(depth="planes")  # type: ignore[arg-type]
