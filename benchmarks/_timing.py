@@ -1,4 +1,4 @@
-"""Wall-clock timing shared by the benchmark scripts."""
+"""Wall-clock timing shared by the benchmark scripts (run them as scripts: `python benchmarks/bench_x.py`)."""
 
 from __future__ import annotations
 
@@ -6,13 +6,20 @@ import time
 from collections.abc import Callable
 
 
-def run_times(fn: Callable[[], object], repeat: int, warmup: int = 1) -> list[float]:
-    """Seconds taken by each of `repeat` calls of `fn`, after `warmup` untimed calls."""
+def run_times(fn: Callable[[], object], repeat: int, warmup: int = 1,
+              sync: Callable[[], object] | None = None) -> list[float]:
+    """Seconds taken by each of `repeat` calls of `fn`, after `warmup` untimed calls. `sync` (e.g.
+    ``torch.cuda.synchronize``) runs before the clock starts and inside each timed call, so that
+    asynchronous work is counted where it was launched."""
     for _ in range(warmup):
         fn()
+    if sync is not None:
+        sync()
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
+        if sync is not None:
+            sync()
         times.append(time.perf_counter() - t0)
     return times

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 import torch
+from _timing import run_times
 from torch import nn
 
 from stnet.model import STNet
@@ -55,25 +55,6 @@ def count_macs(model: nn.Module) -> Iterator[list[int]]:
             h.remove()
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def time_step(step: Callable[[], object], device: torch.device, runs: int, warmup: int) -> list[float]:
-    """Seconds per call of ``step`` after ``warmup`` calls."""
-    for _ in range(warmup):
-        step()
-    _sync(device)
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        step()
-        _sync(device)
-        times.append(time.perf_counter() - t0)
-    return times
-
-
 def bench(preset: str, device: torch.device, runs: int, warmup: int) -> dict[str, float | int | str]:
     """Parameters, MACs per part and step times of one preset (keys: `COLUMNS`)."""
     torch.manual_seed(0)
@@ -98,7 +79,8 @@ def bench(preset: str, device: torch.device, runs: int, warmup: int) -> dict[str
             audio = model.audio(gcf)
         with count_macs(model) as cma_macs:
             model.fusion(visual.fused, audio)
-        times = time_step(lambda: model(features, crop, gcf), device, runs, warmup)
+        sync = (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else None
+        times = run_times(lambda: model(features, crop, gcf), runs, warmup, sync)
     return {
         "preset": preset,
         "runs": runs,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from stnet.atomic import atomic_path, staged_files, write_text
+from stnet.atomic import OUTPUTS_LIST, atomic_path, staged_files, write_text
 
 
 def test_file_replaces_the_target_only_on_success(tmp_path):
@@ -43,9 +43,9 @@ def test_write_text_and_staged_files(tmp_path):
         (tmp / "b.txt").write_text("b")
         (tmp / "a.json").write_text("[]")
         assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["a.json"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([OUTPUTS_LIST, "a.json", "b.txt"])
     assert (tmp_path / "a.json").read_text() == "[]"
     with pytest.raises(OSError), staged_files(tmp_path) as tmp:
         (tmp / "c.txt").write_text("c")
         raise OSError("interrupted")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([OUTPUTS_LIST, "a.json", "b.txt"])

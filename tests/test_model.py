@@ -1,5 +1,6 @@
-"""stnet.model: shapes, parameter counts (reference document §4.6), gradients, determinism, the visual
-observation and its geometry, losses and labels (§5), checkpoints."""
+"""stnet.model: shapes, parameter counts (the reference architecture's, and a layer-by-layer count for
+every preset and switch), gradients, determinism, the visual observation and its geometry, losses and
+labels, checkpoints."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from stnet.model import (
     CheckpointError,
     GCFNet,
     STNet,
+    STNetConfig,
     gcf_pseudo_label,
     get_preset,
     load_checkpoint,
@@ -103,11 +105,47 @@ def test_gcfnet_parameter_counts() -> None:
     stnet_audio.head.load_state_dict(fc.head.state_dict())
 
 
+def layer_by_layer_count(c: STNetConfig) -> tuple[int, int]:
+    """(parameters, feature side n) of an STNet as its layers are described (docs/model.md), counted by
+    hand: AlexNetV1 convs with biases, BatchNorm (2 per channel) after conv1..conv4 (visual) or conv1..conv5
+    (audio), the audio conv6 of the template's feature side; bias-free attention and heads."""
+    def cells(side: int) -> int:  # AlexNetV1: receptive field 87 px, total stride 8
+        return (side - 87) // 8 + 1
+
+    convs = ((11, 1), (5, 2), (3, 1), (3, 2), (3, 2))  # (kernel, groups) of conv1..conv5
+
+    def alexnet_count(audio: bool) -> int:
+        total, c_in = 0, 3  # RGB, or the m2 = 3 vgGCF maps
+        for i, ((k, groups), c_out) in enumerate(zip(convs, c.channels), start=1):
+            total += k * k * (c_in // groups) * c_out + c_out + (2 * c_out if i < 5 or audio else 0)
+            c_in = c_out
+        k6 = cells(c.template_size)
+        return total + (k6 * k6 * (c_in // 2) * c_in + c_in if audio else 0)
+
+    d, n = c.width, cells(c.audio_size) - cells(c.template_size) + 1
+    norm = 2 * (d * n * n if c.layernorm == "whole" else d)  # weight and bias per normalised element
+    mha = 4 * d * d + 2 * d  # w_q, w_k, w_v, w_o and a LayerNorm(d)
+    norms = 5 + c.ln_after_sum  # LN1 visual and audio, LN_v, LN_a, the QAM's (+ LN_av)
+    head = 2 * d * d + 2 * d if c.position_head == "regress" else d * d + d + 2 * n * n  # + learnt cell centres
+    total = (alexnet_count(False) + alexnet_count(True) + (d * d + d if c.audio_head == "fc" else 0)
+             + mha * (1 if c.share_mha else 2) + norm * norms + head + d * d + d * (d // 2) + d // 2)
+    return total, n
+
+
+@pytest.mark.parametrize("name", ["paper", "reference", "lite"])
+@pytest.mark.parametrize("change", [{}, {"layernorm": "token"}, {"share_mha": False}, {"ln_after_sum": False},
+                                    {"audio_head": "none"}, {"position_head": "regress"},
+                                    {"position_head": "softargmax"}])
+def test_parameter_count_layer_by_layer(name: str, change: dict) -> None:
+    config = get_preset(name).replace(**change)
+    model = STNet(config)
+    assert (count(model), model.feature_size) == layer_by_layer_count(config)
+
+
 def test_lite_preset_sizes(lite: STNet) -> None:
-    assert lite.config.layernorm == "token"
-    assert count(lite) == 152_040  # soft-argmax head: 64 x 64 + 64 x 1 weights and 100 x 2 cells
-    assert count(STNet(lite.config.replace(position_head="regress"))) == 156_000
-    assert lite.feature_size == 10
+    assert lite.config.layernorm == "token" and lite.config.position_head == "softargmax"
+    assert (count(lite), lite.feature_size) == layer_by_layer_count(lite.config)
+    assert lite.feature_size == 10  # 176 px audio input: 12 cells, minus the 3-cell conv6, plus 1
 
 
 # ---------------------------------------------------------------- shapes and inputs

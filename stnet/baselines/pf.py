@@ -38,11 +38,10 @@ import torch
 
 from avgeom import AcousticSetup, Camera, GCCStream, GCFOperator, gcf_at, room_grid
 
+from ..crops import ImageBox
 from ..data.sequence import Sequence
 from ..sim.render import single_threaded
 from ..tracks import Track
-
-Box = tuple[float, float, float, float]
 
 
 @dataclass(frozen=True)
@@ -164,7 +163,7 @@ class ParticleFilter:
     """
 
     def __init__(self, camera: Camera, setup: AcousticSetup, source_box: tuple, frame: np.ndarray,
-                 init_box: Box, config: PFConfig, rng: np.random.Generator) -> None:
+                 init_box: ImageBox, config: PFConfig, rng: np.random.Generator) -> None:
         x, y, w, h = (float(b) for b in init_box)
         if not (np.isfinite([x, y, w, h]).all() and w >= 1 and h >= 1):
             raise ValueError(f"init_box: expected a finite (x, y, w, h) with w, h >= 1 px, got {init_box}")
@@ -253,7 +252,7 @@ class ParticleFilter:
 # --- a sequence ---------------------------------------------------------------------------------------------
 
 
-def track_pf(sequence: Sequence, cam: str, init_boxes: Mapping[str, tuple[int, Box]],
+def track_pf(sequence: Sequence, cam: str, init_boxes: Mapping[str, tuple[int, ImageBox]],
              config: PFConfig | None = None) -> list[Track]:
     """Track each speaker of `init_boxes` {speaker: (first frame, (x, y, w, h))} on camera `cam` with its
     own particle filter, from its first frame on; one `Track` per speaker with 2D (the face centre) and
@@ -262,7 +261,8 @@ def track_pf(sequence: Sequence, cam: str, init_boxes: Mapping[str, tuple[int, B
         return _track(sequence, cam, init_boxes, config or PFConfig())
 
 
-def _track(sequence: Sequence, cam: str, init_boxes: Mapping[str, tuple[int, Box]], config: PFConfig) -> list[Track]:
+def _track(sequence: Sequence, cam: str, init_boxes: Mapping[str, tuple[int, ImageBox]],
+           config: PFConfig) -> list[Track]:
     camera = sequence.rig.cameras[cam]
     setup = AcousticSetup.from_rig(sequence.rig)
     stream = GCCStream(setup, history=config.audio_frames)
