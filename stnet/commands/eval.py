@@ -157,8 +157,10 @@ def sequence_folders(folder: Path) -> list[Path]:
 
 def select_views(sequences: list[Sequence], cameras: list[str] | None, quick: bool) -> list[tuple[Sequence, str]]:
     """The (sequence, camera) views to run: every camera (or `cameras`) of every sequence; with `quick`,
-    one camera per sequence (sequence k its k-th, cyclically) and a `QUICK_FRAMES` view of it starting
-    `QUICK_LEAD` frames before the first frame any condition labels on that camera."""
+    one camera per sequence (sequence k its k-th, cyclically) and a view of it that holds the
+    `QUICK_LEAD` last frames with someone visible before the first frame any condition labels on that
+    camera, and `QUICK_FRAMES - QUICK_LEAD` frames from that one on (the first `QUICK_FRAMES` frames
+    when nothing is labelled)."""
     views = []
     for k, seq in enumerate(sequences):
         cams = [c for c in seq.cameras if cameras is None or c in cameras]
@@ -171,6 +173,10 @@ def select_views(sequences: list[Sequence], cameras: list[str] | None, quick: bo
         cam = cams[k % len(cams)]
         labelled = view_labels(seq, cam).frame
         n = seq.num_frames(cam)
-        first = int(np.clip((labelled.min() if len(labelled) else 0) - QUICK_LEAD, 0, max(0, n - QUICK_FRAMES)))
-        views.append((SequenceView(seq, {cam: (first, min(n, first + QUICK_FRAMES) - 1)}), cam))
+        start = int(labelled.min()) if len(labelled) else 0
+        seen = np.flatnonzero(np.any([g.visible[:start] for g in seq.truth(cam).values()], axis=0)) if start \
+            else np.zeros(0, dtype=int)
+        first = int(seen[-QUICK_LEAD:][0]) if len(seen) else start
+        last = min(n, start + QUICK_FRAMES - QUICK_LEAD if len(labelled) else QUICK_FRAMES) - 1
+        views.append((SequenceView(seq, {cam: (first, last)}), cam))
     return views
