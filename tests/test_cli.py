@@ -94,7 +94,7 @@ def test_track_command_keeps_going_and_says_what_it_did(tmp_path, rig, capsys):
 
 
 def test_track_command_writes_nothing_when_it_fails(tmp_path, rig, monkeypatch):
-    from stnet.commands import track
+    from stnet.commands import build_parser, track
 
     folder, weights = stored_blobs(tmp_path, rig, frames=4)
 
@@ -104,9 +104,8 @@ def test_track_command_writes_nothing_when_it_fails(tmp_path, rig, monkeypatch):
     monkeypatch.setattr(track, "plot_tracks", broken_plot)
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="disk full"):
-        track.run(track.argparse.Namespace(
-            sequence=str(folder), camera="cam1", init=[], weights=weights, theta1=0.98, theta2=0.94,
-            update_reset="auto", out=out, video=False, json=True))
+        track.run(build_parser().parse_args(["track", str(folder), "--camera", "cam1", "--weights", str(weights),
+                                             "--out", str(out), "--json"]))
     assert not out.exists()  # neither the CSV and JSON written before the plot, a temporary folder, nor --out
 
 
