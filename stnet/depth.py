@@ -2,26 +2,26 @@
 
 The paper's 3D output back-projects the image estimate at D_kmax, one of 9 fixed depth planes 0.2-0.35 m
 apart, so its depth is quantised to the plane spacing. Here the depth is searched along the camera ray
-through the estimate instead:
+through the estimate instead (`ray_depth`):
 
-1. the GCC of the chosen audio frames (the stGCF / vgGCF window) is pooled into one frame (the GCF is
-   linear in the GCC, so this is the mean of the frames' GCFs);
-2. the ray's segment inside the source box is sampled every `step` metres of depth (default 2 cm), and
-   the GCF is read at each point's exact delays (`avgeom.gcf_fractional`, cubic interpolation between
-   lags, so the 1-sample lag grid does not quantise the depth);
-3. the best sample is refined on a `refine_step` grid (1 mm) within one step on either side, and a
-   parabola through the best three values gives the final depth.
+1. the GCC of the chosen audio frames (the stGCF / vgGCF window) is pooled into one frame (`pooled_gcc`;
+   the GCF is linear in the GCC, so this is the mean of the frames' GCFs) and each pair's GCC resampled
+   8 times finer once (`PooledGCF`), so that the 1-sample lag grid does not quantise the depth;
+2. the ray's segment inside the source box is sampled every `step` metres of depth (default 2 cm),
+   optionally shifted by an `offset` (the mouth below a tracked face-box centre, `MOUTH_OFFSET_M`);
+3. the best sample is refined on a `refine_step` grid (1 mm) within one step on either side with the
+   exact fractional GCF (`avgeom.gcf_fractional`), and a parabola through the best three values gives
+   the final depth.
 
 The confidence of a depth is the peak's contrast along the ray: (peak - median) / (1.4826 MAD), the
 peak's height in robust standard deviations of the ray's GCF (0 when the maximum is at an end of the
-searched segment). Speech gives tens, silence a few
-(`RayDepth.confidence`); a caller falls back to its smoothed track below a threshold.
+searched segment). Speech gives tens, silence a few; a caller falls back to its smoothed track below a
+threshold.
 
-`DepthTrack` turns one speaker's image track on one camera into a smoothed 3D track: per frame the ray
-depth, trusted above a confidence threshold, then a constant-velocity Kalman filter (`stnet.kalman`).
-
-`refine_peak` does the same in 3D for audio-only localisation: from a start point (a stGCF peak on its
-depth plane), a local lattice search of the pooled GCF, coarse then fine, inside the source box.
+`refine_peak` searches the pooled GCF in 3D near a start point (lattices, coarse then fine, inside the
+source box). `DepthTrack` turns one speaker's image track on one camera into a smoothed 3D track: per
+frame the ray search, then, when confident, the 3D peak next to the ray, fused with the camera ray by a
+constant-velocity Kalman filter (`stnet.kalman`).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ Box3 = tuple[Any, Any]
 """(lo (3,), hi (3,)) world metres: the box of valid source positions."""
 
 RAY_STEP = 0.02
-"""Depth step of the ray search, metres (the issue's bound: at most 2 cm)."""
+"""Depth step of the ray search, metres."""
 
 REFINE_STEP = 0.001
 """Depth step of the refinement around the best ray sample, metres."""
