@@ -33,12 +33,22 @@ TARGET = "person1"
 tracked by the baselines but not scored here."""
 
 
+SPEAKING_ONLY = False
+"""With --speaking: score audio conditions only on frames where the target speaks."""
+
+
 def errors(sequence, cam: str, method: str) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Persons, per-(frame, person) 2D errors (F, K) px (NaN without ground truth) and half face-box
-    diagonals (F, K) of `method` on (sequence, cam)."""
+    diagonals (F, K) of `method` on (sequence, cam); with SPEAKING_ONLY, audio methods' frames where the
+    person is silent count as without ground truth."""
     truth = ground_truth(sequence, cam)
     uv, _ = estimates(run_method(method, None, sequence, cam), truth.persons, len(truth.uv))
-    return truth.persons, np.linalg.norm(uv - truth.uv, axis=-1), truth.diagonal / 2
+    half = truth.diagonal / 2
+    if SPEAKING_ONLY and method == "ao":
+        flags = sequence.truth(cam)
+        speaking = np.stack([flags[p].speaking > 0 for p in truth.persons], 1)
+        half = np.where(speaking, half, np.nan)
+    return truth.persons, np.linalg.norm(uv - truth.uv, axis=-1), half
 
 
 def pooled(err: np.ndarray, half: np.ndarray, mask: np.ndarray) -> tuple[float, float, int]:
@@ -104,9 +114,13 @@ def main() -> int:
     parser.add_argument("--cameras", help="comma-separated cameras to simulate (default: all; a quick check)")
     parser.add_argument("--scenario", help="use this scenario instead of each condition's test scenario")
     parser.add_argument("--seed-offset", type=int, default=0, help="add this to each scene's seed")
+    parser.add_argument("--speaking", action="store_true",
+                        help="score audio conditions only where the target speaks (not for target-silent)")
     parser.add_argument("--json", type=Path, help="also write the rows to this file")
     args = parser.parse_args()
     wanted = args.conditions.split(",") if args.conditions else list(CONDITIONS)
+    global SPEAKING_ONLY
+    SPEAKING_ONLY = args.speaking
     rows = []
     print(f"{'condition':18s}{'scene':24s}{'method':7s}{'MAE in':>8s}{'MAE out':>8s}{'ratio':>7s}"
           f"{'ACC in':>8s}{'ACC out':>8s}{'n in':>7s}{'n out':>7s}  met")

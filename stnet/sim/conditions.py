@@ -179,25 +179,23 @@ def _flicker_on(view: View) -> dict[str, np.ndarray]:
 
 def _look_alike(scene: Scene, rng: np.random.Generator) -> Scene:
     """The target's twin (same clothing, hair, skin, eyes and height; silent) walks in from outside every
-    view, crosses slowly just in front of the still target (0.3 m nearer one camera, from 0.6 m on one
-    side to 0.6 m on the other, at 0.5 m/s), stands there for 2-3 s while the target talks on, and
-    walks out again."""
+    view, comes from 0.6 m aside of the still target to just in front of them (0.3 m nearer one camera,
+    on the line to it), stays there 2-3 s while the target talks on, and walks out again."""
     target = _target(scene)
-    cross = 2.4
-    t0 = _still_window(scene, target, rng, cross + 0.4, "look-alike")
-    head = _head_at(scene, target, t0 + cross / 2)
+    hold = rng.uniform(2.0, 3.0)
+    t0 = _still_window(scene, target, rng, hold + 0.4, "look-alike") - 1.0  # the twin reaches the side then
+    head = _head_at(scene, target, t0 + 1.0 + hold / 2)
     ends = None
     for cam in rng.permutation(list(scene.rig.cameras)):
         towards = scene.rig.cameras[cam].center.detach().numpy()[:2] - head[:2]
         u = towards / np.linalg.norm(towards)
         side = float(rng.choice([-1.0, 1.0])) * np.array([-u[1], u[0]])
-        a, b = head[:2] + 0.3 * u - 0.6 * side, head[:2] + 0.3 * u + 0.6 * side
+        a, b = head[:2] + 0.3 * u + 0.6 * side, head[:2] + 0.3 * u
         if _clear_of_table(scene, a) and _clear_of_table(scene, b):
             ends = (a, b)
             break
     if ends is None:
         raise ValueError(f"condition 'look-alike': no room in front of {target.id} (the table is in the way)")
-    hold = rng.uniform(2.0, 3.0)
     twin = _visitor(scene, rng, ends[0], t0, 0.0, via=(ends[1], 0.5), stay=hold)
     twin = dataclasses.replace(twin, appearance=target.appearance, height=target.height)
     return _with(dataclasses.replace(scene, people=(*scene.people, twin)), look_alike=(target.id, twin.id))
@@ -489,7 +487,7 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
     Condition("dark", "vision", "the light dims to 6 % (0.8 s), then goes off for 1-3 s", _dark, _dark_on),
     Condition("flicker", "vision", "the light flickers (40-160 ms steps between 2-8 % and 50-100 %) for 2-3 s",
               _flicker, _flicker_on),
-    Condition("look-alike", "vision", "the target's twin crosses just in front of the still target, stays 2-3 s",
+    Condition("look-alike", "vision", "the target's twin stops just in front of the still target for 2-3 s",
               _look_alike, _look_alike_on),
     Condition("occlusion-person", "vision", "a bystander stands in front of the still target for 2.2-3 s",
               _occlusion_person, _occluded_on(True, False)),
