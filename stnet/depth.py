@@ -112,7 +112,11 @@ def ray_depth_range(camera: Camera, uv: Any, box: Box3, offset: Any = None) -> t
     """Camera-frame depths (near, far) m where the ray through pixel `uv` (2,), shifted by the world
     `offset` (3,) m (see `ray_depth`), is inside `box`; None when it misses it (or the lens cannot
     image `uv`)."""
-    origin, direction = _ray(camera, uv, offset)
+    return _segment(*_ray(camera, uv, offset), box)
+
+
+def _segment(origin: torch.Tensor, direction: torch.Tensor, box: Box3) -> tuple[float, float] | None:
+    """Depths (near, far) where origin + d direction is inside `box`, or None."""
     if not bool(torch.isfinite(direction).all()):
         return None
     lo, hi = (torch.as_tensor(b, dtype=torch.float64).reshape(3) for b in box)
@@ -138,13 +142,18 @@ def ray_depth(field: PooledGCF, camera: Camera, uv: Any, box: Box3, offset: Any 
     offset, and `RayDepth.point` is the source (the mouth), `depth` the tracked point's depth."""
     if not (0 < refine_step <= step):
         raise ValueError(f"step, refine_step: expected 0 < refine_step <= step metres, got {step}, {refine_step}")
-    span = ray_depth_range(camera, uv, box, offset)
+    return _search(field, *_ray(camera, uv, offset), box, step, refine_step)
+
+
+def _search(field: PooledGCF, centre: torch.Tensor, direction: torch.Tensor, box: Box3, step: float,
+            refine_step: float) -> RayDepth:
+    """`ray_depth` along the line centre + d direction (world metres, d the camera depth)."""
+    span = _segment(centre, direction, box)
     if span is None:
         return _no_depth()
     near, far = span
     n = max(2, int((far - near) / step) + 1)
     depths = near + (far - near) * torch.arange(n, dtype=torch.float64) / (n - 1)
-    centre, direction = _ray(camera, uv, offset)
     values = field(centre + depths[:, None] * direction)
     best = int(values.argmax())
     median = values.median()
@@ -188,10 +197,11 @@ class DepthTrack:
             kf.predict(max(0.0, t - self.time))
         self.time = t
         field = PooledGCF(gcc, self.setup)
-        found = ray_depth(field, self.camera, uv, self.box, self.offset, self.step)
+        line = _ray(self.camera, uv, self.offset)  # one back-projection (lens undistortion) per frame
+        found = _search(field, *line, self.box, self.step, REFINE_STEP)
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
         audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
-        origin, direction = (v.numpy() for v in _ray(self.camera, uv, self.offset))
+        origin, direction = (v.numpy() for v in line)
         if self.ray_measures and self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
             self.heard = False  # the image track jumped away from the 3D track: start again on the new ray
         if not self.heard:  # no trusted audio yet: (re)start on the ray, at the audio's best guess if any
