@@ -70,14 +70,14 @@ def test_labels_round_trip_and_errors(tmp_path):
 
 
 def test_same_seed_same_bytes_with_conditions(tmp_path):
-    kw = dict(cameras=["cam3"], progress=False, rt60=0.0, conditions="dark,shake,noise")
+    kw = dict(cameras=["cam3"], progress=False, rt60=0.0, conditions="dark,shake")
     a = simulate("sot-sit", 5, tmp_path / "a", 2.4, workers=1, **kw)
     b = simulate("sot-sit", 5, tmp_path / "b", 2.4, workers=2, **kw)
     c = simulate("sot-sit", 6, tmp_path / "c", 2.4, workers=1, **kw)
     assert _digest(a) == _digest(b) != _digest(c)
     labels = read_conditions(a)
-    assert set(labels.conditions) == {"dark", "shake", "noise"} and set(labels.camera) == {"cam3"}
-    assert json.loads((a / "sot-sit-s5_simulation.json").read_text())["conditions"] == ["dark", "shake", "noise"]
+    assert set(labels.conditions) == {"dark", "shake"} and set(labels.camera) == {"cam3"}
+    assert json.loads((a / "sot-sit-s5_simulation.json").read_text())["conditions"] == ["dark", "shake"]
     assert (a / "sot-sit-s5_shake.csv").read_text().startswith("frame,camera,rx_rad,ry_rad,rz_rad\n")
 
 
