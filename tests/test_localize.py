@@ -70,7 +70,7 @@ def test_map_peak_is_the_stgcf_peak_and_back_projects(rig, setup):
     p = cam.backproject(np.array([200.0, 120.0]), depths[4].item())
     gcc = setup.gcc(source_frames(p, rig.mics.positions.numpy(), snr_db=20))
     res = avgeom.stgcf(gcc, grid)
-    uv, depth, score = avgeom.map_peak(grid(gcc).mean(0), grid.uv, grid.depths)
+    uv, depth, score = avgeom.map_peak(grid(gcc).mean(0), grid.uv.numpy(), grid.depths.numpy())  # numpy in
     assert np.linalg.norm(uv - np.array([200.0, 120.0])) <= 6.0 and abs(depth - depths[4].item()) <= 0.36
     assert 0 < score <= 1
     single = avgeom.map_peak(res.maps[:1], grid.uv, grid.depths[res.k[:1]])
