@@ -33,10 +33,11 @@ from .tracks import Track
 METHODS = ("stnet", "vo", "ao", "gcf", "csrt", "pf")
 
 METHOD_DESCRIPTIONS = {
-    "stnet": "the STNet tracker (audio-visual fusion, the paper's Algorithm 2); 3D = the image estimate "
-             "back-projected at the acoustic peak's depth",
+    "stnet": "the STNet tracker (audio-visual fusion, the paper's Algorithm 2); 3D = the audio's depth along "
+             "the camera ray, Kalman-filtered (--depth dkmax: back-projected at the acoustic peak's depth plane)",
     "vo": "visual only: the STNet visual branch with the fixed initial template (the paper's VO)",
-    "ao": "audio only: the peak of the full-image stGCF, one estimate per frame for everyone (the paper's AO)",
+    "ao": "audio only: the peak of the full-image stGCF, refined in 3D and Kalman-filtered, one estimate per "
+          "frame for everyone (--depth dkmax: on the depth planes, the paper's AO)",
     "gcf": "audio only: the peak of the plain GCF on a 10 cm lattice over the room, projected into the camera "
            "(the paper's GCF localisation row)",
     "csrt": "OpenCV's CSRT correlation-filter tracker from the same initial face box (a visual peer)",
