@@ -162,3 +162,24 @@ def test_cav3d_protocol_tracked_range_and_face_boxes_from_the_mouth(tmp_path):
     assert rows[0]["kind"] == "SOT" and rows[0]["frames"] == 5 and math.isfinite(rows[0]["mae_px"])
     with pytest.raises(ValueError, match="--methods csrt"):
         evaluate_protocol("cav3d", [view], None, ("stnet", "csrt"), progress=False)
+
+
+def test_eval_command_runs_a_protocol_and_refuses_an_incomplete_corpus(corpus, tmp_path, capsys):
+    from stnet.commands import main
+    from stnet.strict_json import loads_strict
+
+    out = tmp_path / "out"
+    assert main(["eval", "--data", str(corpus), "--protocol", "av16.3-sot", "--sequences", "seq08", "--cameras",
+                 "cam1", "--max-frames", "3", "--methods", "stnet", "--out", str(out), "--json"]) == 0
+    doc = loads_strict((out / "results.json").read_text())
+    assert doc["protocol"] == "av16.3-sot" and not doc["complete"] and doc["rows"][0]["frames"] == 3
+    assert doc["session_shifts"] and "stnet" in doc["methods"]
+    md = (out / "results.md").read_text()
+    assert "STNet (paper)" in md and "3.33" in md  # the paper's seq08 cam1 STNet MAE beside ours
+    assert "- `stnet`:" in md
+    capsys.readouterr()
+    assert main(["eval", "--data", str(corpus), "--protocol", "av16.3-mot", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "seq24-2p-0111: no folder" in err and "seq25-2p-0111: no folder" in err
+    assert main(["eval", "--protocol", "av16.3-sot", "--out", str(tmp_path / "y")]) == 2
+    assert "--data" in capsys.readouterr().err
