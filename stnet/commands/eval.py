@@ -157,7 +157,8 @@ def sequence_folders(folder: Path) -> list[Path]:
 
 def select_views(sequences: list[Sequence], cameras: list[str] | None, quick: bool) -> list[tuple[Sequence, str]]:
     """The (sequence, camera) views to run: every camera (or `cameras`) of every sequence; with `quick`,
-    one camera per sequence (sequence k its k-th, cyclically) and a view of it that holds the
+    one camera per sequence (sequence k its k-th, cyclically, among those with condition labels if any)
+    and a view of it that holds the
     `QUICK_LEAD` last frames with someone visible before the first frame any condition labels on that
     camera, and `QUICK_FRAMES - QUICK_LEAD` frames from that one on (the first `QUICK_FRAMES` frames
     when nothing is labelled)."""
@@ -170,7 +171,9 @@ def select_views(sequences: list[Sequence], cameras: list[str] | None, quick: bo
         if not quick:
             views += [(seq, c) for c in cams]
             continue
-        cam = cams[k % len(cams)]
+        labelled_cams = [c for c in cams if len(view_labels(seq, c))]
+        pool = labelled_cams or cams
+        cam = pool[k % len(pool)]
         labelled = view_labels(seq, cam).frame
         n = seq.num_frames(cam)
         start = int(labelled.min()) if len(labelled) else 0
