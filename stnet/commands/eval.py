@@ -35,8 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="av16.3-sim:test",
                    help="split name, when no SOURCE is given (default: av16.3-sim:test)")
     p.add_argument("--quick", action="store_true",
-                   help=f"a smaller selection: one camera per sequence (in turn) and {QUICK_FRAMES} frames from "
-                        f"{QUICK_LEAD} before its first condition frame (or from the start)")
+                   help=f"a smaller selection: one camera per sequence (in turn, preferring labelled ones) and about "
+                        f"{QUICK_FRAMES} frames: {QUICK_LEAD} visible ones before its first condition frame and "
+                        f"{QUICK_FRAMES - QUICK_LEAD} from it (or the first {QUICK_FRAMES})")
     p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
