@@ -1,8 +1,11 @@
-"""A tiny synthetic sequence for tracker and command tests: coloured blobs moving over a textured
-background, heard by the AV16.3 arrays as white noise from the first blob's position (exact delays)."""
+"""Tiny synthetic sequences on the AV16.3 rig for the tests of the tracker, the commands, the baselines and
+training: `BlobSequence` (coloured blobs moving over a textured background, heard by the arrays as white
+noise from the first blob's start, exact delays) and `MovingFaceSequence` (one face-like ellipse whose
+noise moves with it, for training samples)."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import torch
 from _signals import delayed_noise
@@ -57,3 +60,42 @@ class BlobSequence(Sequence):
             box = np.concatenate([c - RADIUS, np.full((n, 2), 2.0 * RADIUS)], 1)
             out[f"person{p + 1}"] = GroundTruth(np.full((n, 3), np.nan), c, box, np.ones(n, bool), np.ones(n))
         return out
+
+
+class MovingFaceSequence(Sequence):
+    """For training: a red ellipse (the face, 30 x 36 px boxes) moving across cam1 of the AV16.3 rig
+    2.55 m away, on a random coloured background, and 16-channel noise emitted from it as it moves
+    (integer delays per microphone); `faces=False` drops the face boxes."""
+
+    def __init__(self, name: str = "blob", frames: int = 12, seed: int = 0, faces: bool = True) -> None:
+        rig = avgeom.load_rig("av16.3")
+        self.name, self.rig, self.cameras = name, rig, ["cam1"]
+        cam = rig.cameras["cam1"]
+        rng = np.random.default_rng(seed)
+        self._times = 0.4 + np.arange(frames) / 25
+        u = np.linspace(150, 190, frames) + rng.uniform(-3, 3, frames)
+        v = 140 + 20 * np.sin(np.linspace(0, 3, frames))
+        uv = torch.tensor(np.stack([u, v], 1))
+        p = cam.backproject(uv, torch.full((frames,), 2.55, dtype=torch.float64)).numpy()
+        self.boxes = np.stack([u - 15, v - 18, np.full(frames, 30.0), np.full(frames, 36.0)], 1)
+        self._truth = GroundTruth(p, uv.numpy(), self.boxes if faces else np.full((frames, 4), np.nan),
+                                  np.ones(frames, bool), np.ones(frames))
+        self._bg = cv2.resize(rng.integers(40, 120, (9, 12, 3)).astype(np.uint8), (cam.width, cam.height))
+        n = int((self._times[-1] + 0.1) * rig.fs)
+        src = rng.standard_normal(n + 2000).astype(np.float32) * 0.1
+        dist = np.linalg.norm(p[:, None, :] - rig.mics.positions.numpy()[None], axis=-1)  # (F, M) metres
+        frame_of = np.clip(np.searchsorted(self._times, np.arange(n) / rig.fs), 0, frames - 1)
+        lag = np.rint(dist[frame_of] / 340.0 * rig.fs).astype(int)
+        self.audio = ArrayAudio(src[np.arange(n)[:, None] - lag + 1000].T, rig.fs)
+
+    def frame_times(self, cam: str) -> np.ndarray:
+        return self._times
+
+    def frame(self, cam: str, index: int) -> np.ndarray:
+        img = self._bg.copy()
+        x, y, w, h = self.boxes[index]
+        centre = (round(x + w / 2), round(y + h / 2))
+        return cv2.ellipse(img, centre, (round(w / 2), round(h / 2)), 0, 0, 360, (220, 60, 50), -1)
+
+    def truth(self, cam: str) -> dict[str, GroundTruth]:
+        return {"person1": self._truth}

@@ -14,11 +14,9 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from _scenes import MovingFaceSequence
 from torch.utils.data import Subset
 
-import avgeom
-from stnet.data import GroundTruth, Sequence
-from stnet.data.media import ArrayAudio
 from stnet.model import STNet, get_preset, load_checkpoint
 from stnet.training import (
     DEFAULTS,
@@ -40,47 +38,9 @@ TINY = get_preset("lite").replace(name="tiny", channels=(8, 8, 8, 8, 16), search
 FAST = {"epochs": 2, "batch": 4}
 
 
-class BlobSequence(Sequence):
-    """A red ellipse (the face) moving across cam1 of the AV16.3 rig, 2.55 m away, and 16-channel noise
-    emitted from it (integer delays per microphone)."""
-
-    def __init__(self, name: str = "blob", frames: int = 12, seed: int = 0, faces: bool = True) -> None:
-        rig = avgeom.load_rig("av16.3")
-        self.name, self.rig, self.cameras = name, rig, ["cam1"]
-        cam = rig.cameras["cam1"]
-        rng = np.random.default_rng(seed)
-        self._times = 0.4 + np.arange(frames) / 25
-        u = np.linspace(150, 190, frames) + rng.uniform(-3, 3, frames)
-        v = 140 + 20 * np.sin(np.linspace(0, 3, frames))
-        uv = torch.tensor(np.stack([u, v], 1))
-        p = cam.backproject(uv, torch.full((frames,), 2.55, dtype=torch.float64)).numpy()
-        self.boxes = np.stack([u - 15, v - 18, np.full(frames, 30.0), np.full(frames, 36.0)], 1)
-        self._truth = GroundTruth(p, uv.numpy(), self.boxes if faces else np.full((frames, 4), np.nan),
-                                  np.ones(frames, bool), np.ones(frames))
-        self._bg = cv2.resize(rng.integers(40, 120, (9, 12, 3)).astype(np.uint8), (cam.width, cam.height))
-        n = int((self._times[-1] + 0.1) * rig.fs)
-        src = rng.standard_normal(n + 2000).astype(np.float32) * 0.1
-        dist = np.linalg.norm(p[:, None, :] - rig.mics.positions.numpy()[None], axis=-1)  # (F, M) metres
-        frame_of = np.clip(np.searchsorted(self._times, np.arange(n) / rig.fs), 0, frames - 1)
-        lag = np.rint(dist[frame_of] / 340.0 * rig.fs).astype(int)
-        self.audio = ArrayAudio(src[np.arange(n)[:, None] - lag + 1000].T, rig.fs)
-
-    def frame_times(self, cam: str) -> np.ndarray:
-        return self._times
-
-    def frame(self, cam: str, index: int) -> np.ndarray:
-        img = self._bg.copy()
-        x, y, w, h = self.boxes[index]
-        centre = (round(x + w / 2), round(y + h / 2))
-        return cv2.ellipse(img, centre, (round(w / 2), round(h / 2)), 0, 0, 360, (220, 60, 50), -1)
-
-    def truth(self, cam: str) -> dict[str, GroundTruth]:
-        return {"person1": self._truth}
-
-
 @pytest.fixture(scope="module")
 def shards(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    seqs = [BlobSequence("blob-a", seed=0), BlobSequence("blob-b", seed=1)]
+    seqs = [MovingFaceSequence("blob-a", seed=0), MovingFaceSequence("blob-b", seed=1)]
     return cache_sequences(seqs, tmp_path_factory.mktemp("cache"), TINY, seed=1)
 
 
@@ -92,7 +52,7 @@ def data(shards: list[Path]) -> tuple[Subset, Subset]:
 
 
 def test_samples_contain_the_face_and_labels_match_pixels(shards: list[Path]) -> None:
-    seq = BlobSequence("blob-a", seed=0)
+    seq = MovingFaceSequence("blob-a", seed=0)
     s = make_shard(seq, "cam1", "person1", TINY, SampleConfig(), seed=1)
     assert s["crops"].shape == (11, 120, 120, 3) and s["gcf"].shape == (11, 3, 40, 40)
     assert s["template"].shape == (TINY.template_size,) * 2 + (3,)
@@ -113,7 +73,7 @@ def test_samples_contain_the_face_and_labels_match_pixels(shards: list[Path]) ->
 
 
 def test_crop_outside_the_image_is_mean_padded() -> None:
-    seq = BlobSequence()
+    seq = MovingFaceSequence()
     seq.boxes[:, 0] = -10  # face at the left edge: every crop reaches outside the image
     s = make_shard(seq, "cam1", "person1", TINY, SampleConfig(), seed=3)
     mean = np.round(seq.frame("cam1", 1).reshape(-1, 3).mean(0))
@@ -186,7 +146,7 @@ def test_pipeline_and_cli(tmp_path: Path) -> None:
 
     from stnet.commands import train as train_command
 
-    seq = BlobSequence("blob-c", frames=10)
+    seq = MovingFaceSequence("blob-c", frames=10)
     summary = train(["stnet", "gcfnet"], [seq], TINY, tmp_path / "run", settings={"epochs": 1, "batch": 2},
                     progress=False, split_mode="block")
     assert list(summary["stages"]) == ["gcfnet", "stnet"]
@@ -201,7 +161,7 @@ def test_pipeline_and_cli(tmp_path: Path) -> None:
 
 def test_bad_inputs(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no face boxes"):
-        cache_sequences([BlobSequence(faces=False)], tmp_path, TINY)
+        cache_sequences([MovingFaceSequence(faces=False)], tmp_path, TINY)
     with pytest.raises(ValueError, match="no sequences"):
         train(["stnet"], [], TINY, tmp_path)
     empty = tmp_path / "empty"
@@ -240,16 +200,17 @@ def test_got10k_reader_and_pairs(tmp_path: Path) -> None:
 
 DDP_JOB = """
 import sys, torch
-sys.path.insert(0, {tests!r})
-from test_training import BlobSequence, TINY
+sys.path.insert(0, {tests!r})  # this job runs outside pytest: the test helpers are plain modules there
+from _scenes import MovingFaceSequence
+from test_training import TINY
 from stnet.training import DEFAULTS, build_task, init_processes, seed_everything, train_stage, SampleSet, split
 from stnet.training import cache_sequences
 from torch.utils.data import Subset
 from safetensors.torch import save_file
 pr = init_processes("cpu")
-shards = cache_sequences([BlobSequence(frames=10)], {cache!r}, TINY) if pr.rank == 0 else None
+shards = cache_sequences([MovingFaceSequence(frames=10)], {cache!r}, TINY) if pr.rank == 0 else None
 torch.distributed.barrier()
-shards = cache_sequences([BlobSequence(frames=10)], {cache!r}, TINY)
+shards = cache_sequences([MovingFaceSequence(frames=10)], {cache!r}, TINY)
 data = SampleSet(shards)
 tr, va = split(data, "random", 0.3)
 settings = DEFAULTS["stnet"].__class__(**{{**DEFAULTS["stnet"].__dict__, "epochs": 2, "batch": 2}})
