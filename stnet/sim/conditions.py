@@ -58,7 +58,7 @@ HEAD_SAMPLES = 96
 INTERFERER_DB = 10.0
 """`interferer`: level above a talker's speech (both at 1 m)."""
 
-NOISE_SNR_DB = 0.0
+NOISE_SNR_DB = -5.0
 """`noise`: speech-to-diffuse-noise ratio at the microphones, dB."""
 
 REVERB_RT60 = 1.0
