@@ -5,6 +5,9 @@ noise moves with it, for training samples)."""
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import cv2
 import numpy as np
 import torch
@@ -17,6 +20,17 @@ from stnet.data.sequence import GroundTruth, Sequence
 FPS, FS, CAM = 25.0, 16000, "cam1"
 RADIUS = 14
 DEPTHS = avgeom.load_rig("av16.3").depths("seq08", CAM)
+
+
+def folder_digest(folder: Path) -> str:
+    """SHA-256 over every file's relative path and bytes below `folder`, in sorted order: same bytes, same
+    digest (the simulator's same-seed checks)."""
+    h = hashlib.sha256()
+    for f in sorted(folder.rglob("*")):
+        if f.is_file():
+            h.update(f.relative_to(folder).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 class BlobSequence(Sequence):

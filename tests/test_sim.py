@@ -3,7 +3,6 @@ physically right audio (anechoic GCC-PHAT at the geometric delays), and speech-l
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+from _scenes import folder_digest
 
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import SCENARIOS, SPLITS, make_scene, simulate
@@ -28,15 +28,6 @@ from stnet.sim.voice import SPEECH_RMS, speech
 
 FS = 16000
 C = 340.0
-
-
-def _digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(folder.rglob("*")):
-        if f.is_file():
-            h.update(f.relative_to(folder).as_posix().encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()
 
 
 def _gcc_phat(frames: np.ndarray, i: int, j: int, max_lag: int) -> np.ndarray:
@@ -67,8 +58,8 @@ def test_same_seed_same_bytes_and_readable(tmp_path, rig):
     a = simulate("mot-occlude", 3, tmp_path / "a", 0.6, cameras=["cam2"], workers=1, progress=False)
     b = simulate("mot-occlude", 3, tmp_path / "b", 0.6, cameras=["cam2"], workers=2, progress=False)
     c = simulate("mot-occlude", 4, tmp_path / "c", 0.6, cameras=["cam2"], workers=1, progress=False)
-    assert _digest(a) == _digest(b), "the worker count changed the output"
-    assert _digest(a) != _digest(c)
+    assert folder_digest(a) == folder_digest(b), "the worker count changed the output"
+    assert folder_digest(a) != folder_digest(c)
     seq = read_av163_sequence(a)
     assert seq.num_frames("cam2") == 15 and seq.audio.num_channels == 16 and seq.audio.fs == FS
     camera = rig.cameras["cam2"]

@@ -4,12 +4,11 @@ name (per camera and person), and the labels file round-trips."""
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _scenes import folder_digest
 
 from stnet.data.files import DataFormatError
 from stnet.sim import make_scene, read_conditions, simulate
@@ -25,15 +24,6 @@ from stnet.sim.truth import ground_truth
 from stnet.sim.voice import speech
 
 FS = 16000
-
-
-def _digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(folder.rglob("*")):
-        if f.is_file():
-            h.update(f.relative_to(folder).as_posix().encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()
 
 
 def _labelled(scene, cams=None):
@@ -74,7 +64,7 @@ def test_same_seed_same_bytes_with_conditions(tmp_path):
     a = simulate("sot-sit", 5, tmp_path / "a", 2.4, workers=1, **kw)
     b = simulate("sot-sit", 5, tmp_path / "b", 2.4, workers=2, **kw)
     c = simulate("sot-sit", 6, tmp_path / "c", 2.4, workers=1, **kw)
-    assert _digest(a) == _digest(b) != _digest(c)
+    assert folder_digest(a) == folder_digest(b) != folder_digest(c)
     labels = read_conditions(a)
     assert set(labels.conditions) == {"dark", "shake"} and set(labels.camera) == {"cam3"}
     assert json.loads((a / "sot-sit-s5_simulation.json").read_text())["conditions"] == ["dark", "shake"]

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from stnet.data.av163 import write_av163_sequence
 
+from ..atomic import plain_name
 from ..strict_json import to_json
 from .audio import Acoustics, simulate_audio
 from .body import Body, body, mouth
@@ -135,7 +136,7 @@ def simulate(
     """
     if video not in ("jpg", "avi"):
         raise ValueError(f"video: expected 'jpg' or 'avi', got {video!r}")
-    name = checked_name(scene_name(scenario, seed) if name is None else name)
+    name = plain_name(scene_name(scenario, seed) if name is None else name, "name")
     scene = make_scene(scenario, seed, duration, rig, conditions)
     rt60 = scene.effects.rt60 if scene.effects.rt60 is not None else rt60
     acoustics = Acoustics(rt60=rt60, snr_db=snr_db, max_order=max_order)
@@ -187,15 +188,6 @@ def _write(scene: Scene, name: str, rig: str | Path, cams: list[str], frames: Ma
                 times = {c: f / scene.fps for c, f in frames.items()}
                 return write_av163_sequence(out_dir, name, rig, streams, times, audio, scene.fs, truth, video,
                                             overwrite=overwrite, extra_files=extra_files)
-
-
-def checked_name(name: str) -> str:
-    """`name` if it is one plain path component (a sequence folder's name), else ValueError."""
-    if not isinstance(name, str) or not name or name in (".", "..") or name.startswith(".") \
-            or any(c in name for c in "/\\\0:") or Path(name).name != name or Path(name).is_absolute():
-        raise ValueError(f"name: {name!r} is not a plain folder name (no '/', '\\', ':', leading '.', "
-                         f"'.' or '..')")
-    return name
 
 
 def _checked_target(out_dir: Path, name: str, overwrite: bool) -> Path:
