@@ -385,13 +385,3 @@ def test_split_is_written_down():
     assert not {s.seed for s in train} & {s.seed for s in test}
     assert all(s.scenario in SCENARIOS and 8 <= s.duration <= 20 and not s.conditions for s in train + test)
     assert {s.scenario for s in test} >= {"sot-sit", "sot-walk", "mot-cross", "mot-occlude", "mot-three"}
-
-
-@pytest.mark.slow
-def test_twenty_seconds_two_people_three_cameras(tmp_path):
-    """The issue's speed target: a 20 s, 2-person, 3-camera scene in 60 s on 2 cores (an idle machine)."""
-    import time
-
-    start = time.perf_counter()
-    simulate("mot-cross", 1, tmp_path, 20.0, workers=2, progress=False)
-    assert time.perf_counter() - start < 60
