@@ -29,7 +29,7 @@ demo: $(STAMP)
 	$(BIN)/python -m stnet demo
 
 bench: $(STAMP)
-	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
+	for f in benchmarks/bench_*.py; do $(BIN)/python -m benchmarks.$$(basename $$f .py) || exit 1; done
 
 # The API reference of avgeom, from its docstrings, in build/docs (ignored by git); a warning fails it.
 docs: $(STAMP)

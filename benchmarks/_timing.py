@@ -1,4 +1,4 @@
-"""Wall-clock timing shared by the benchmark scripts (run them as scripts: `python benchmarks/bench_x.py`)."""
+"""Wall-clock timing shared by the benchmark scripts (run them from the repository root as modules: `python -m benchmarks.bench_x`)."""
 
 from __future__ import annotations
 

@@ -4,32 +4,18 @@ Same run, same inputs (the AV16.3 rig, cam1, seq24's depths, 16 mics / 120 pairs
 source at 20 dB SNR). Prints a markdown table; times are the median (and best) of repeated runs on this
 machine's CPU threads.
 
-    python benchmarks/bench_acoustics.py [--frames N] [--plain-frames N] [--threads N]
+    python -m benchmarks.bench_acoustics [--frames N] [--plain-frames N] [--threads N]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from statistics import median
 
 import numpy as np
 import torch
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the plain implementation (test oracle)
-
-from _reference import (
-    plain_backproject,
-    plain_gcc_frames,
-    plain_lag_index,
-    plain_mask,
-    plain_stgcf,
-    plain_vggcf,
-)
-from _timing import run_times
 
 import avgeom
 from avgeom import (
@@ -45,6 +31,15 @@ from avgeom import (
     vggcf,
 )
 from avgeom.roomsim import simulate
+from benchmarks._timing import run_times
+from tests._reference import (
+    plain_backproject,
+    plain_gcc_frames,
+    plain_lag_index,
+    plain_mask,
+    plain_stgcf,
+    plain_vggcf,
+)
 
 FACE = (190.0, 105.0, 25.0, 30.0)
 SEARCH = (142.0, 60.0, 120.0, 120.0)

@@ -1,7 +1,7 @@
 """Camera benchmark: back-projection of the paper's full-image grid at 9 depths, projection of 1e5
 points, each beside OpenCV on the same points. Prints a Markdown table (median of repeated runs).
 
-    .venv/bin/python benchmarks/bench_camera.py
+    .venv/bin/python -m benchmarks.bench_camera
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import torch
-from _timing import run_times
 
 import avgeom
+from benchmarks._timing import run_times
 
 
 def median_ms(fn, repeat: int = 50, warmup: int = 5) -> float:

@@ -9,7 +9,7 @@ D_kmax and with the ray depth. That benchmark's audio is incoherent noise, which
 trust, so its "ray" rows skip the 3D refinement; the "ray, talking" rows add, per speaker, the whole
 update with a talker (refinement included) to the D_kmax frame: the cost while everyone talks.
 
-    python benchmarks/bench_depth.py [--threads 2] [--frames 50]
+    python -m benchmarks.bench_depth [--threads 2] [--frames 50]
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import statistics
 
 import numpy as np
 import torch
-from _timing import run_times
-from bench_tracker import bench
 
 import avgeom
 from avgeom import AcousticSetup, Framing
+from benchmarks._timing import run_times
+from benchmarks.bench_tracker import bench
 from stnet.depth import DepthTrack, PooledGCF, pooled_gcc, ray_depth, refine_peak
 from stnet.model import STNet
 

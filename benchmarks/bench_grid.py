@@ -4,7 +4,7 @@ from a temporary git worktree, in a fresh process, like ours) and pyroomacoustic
 points and signals. Prints a Markdown table; memory is the peak resident set of the process above what it
 held before building.
 
-    .venv/bin/python benchmarks/bench_grid.py [--baseline REV] [--pra-points N]
+    .venv/bin/python -m benchmarks.bench_grid [--baseline REV] [--pra-points N]
 
 pyroomacoustics evaluates its steered response point by point in Python, so it runs on the first N
 points of the same lattice (default 2,000) and its time is scaled to the whole grid (stated as such).

@@ -2,22 +2,16 @@
 source. AV16.3 arrays, free-field white noise at 20 dB SNR, 4 frames, GCC at a 64 kHz lag rate; five
 sources, four random start directions each. Prints a Markdown table.
 
-    .venv/bin/python benchmarks/bench_localize.py
+    .venv/bin/python -m benchmarks.bench_localize
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the shared test signals
-
-from _signals import source_frames
-
 import avgeom
+from tests._signals import source_frames
 
 SOURCES = np.array([[0.5, 0.3, 0.6], [-0.4, -0.2, 0.5], [-0.6, 0.6, 0.8], [0.8, -1.5, 0.4], [1.2, 1.0, 0.3]])
 OFFSETS_CM = (2, 5, 10, 14, 20, 27, 40)

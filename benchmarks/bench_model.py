@@ -7,7 +7,7 @@ and Linear, the depthwise correlations and the attention cores (2 N_q N_k d per 
 template embedding is counted separately ("+ template" is comparable with the reference's 35.4 GMAC at
 300/400/500 and 38.2 at 300/402/550, which recompute the template every step).
 
-    python benchmarks/bench_model.py [--presets lite paper reference] [--threads 2] [--runs 50]
+    python -m benchmarks.bench_model [--presets lite paper reference] [--threads 2] [--runs 50]
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 import torch
-from _timing import run_times
 from torch import nn
 
+from benchmarks._timing import run_times
 from stnet.model import STNet
 from stnet.model.fusion import ScaledDotProductAttention
 from stnet.model.visual import DepthwiseXCorr, resize_image

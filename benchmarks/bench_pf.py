@@ -6,7 +6,7 @@ boxes: `track_pf` with ``--particles`` per speaker, and CSRT per speaker. Frame 
 both (they read the same JPEG frames). Reported: the median of ``--repeat`` runs as frames/s, and
 pf's time over CSRT's.
 
-    python benchmarks/bench_pf.py [--seconds 4] [--particles 300] [--repeat 3]
+    python -m benchmarks.bench_pf [--seconds 4] [--particles 300] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -16,8 +16,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from _timing import run_times
-
+from benchmarks._timing import run_times
 from stnet.baselines.csrt import track_csrt
 from stnet.baselines.pf import PFConfig, track_pf
 from stnet.data.av163 import read_av163_sequence

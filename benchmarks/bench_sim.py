@@ -1,4 +1,4 @@
-"""Speed of the scene generator: `python benchmarks/bench_sim.py [--full]`.
+"""Speed of the scene generator: `python -m benchmarks.bench_sim [--full]`.
 
 Prints CPU time (robust on a shared machine, unlike wall time) per camera frame and per second of
 audio, and with --full the end-to-end time of the issue's target scene (20 s, 2 people walking,

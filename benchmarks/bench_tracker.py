@@ -6,7 +6,7 @@ white noise; frames at 25 frames/s after 0.4 s of audio. Reported: the median an
 over ``--frames`` frames after ``--warmup``, the frames/s that gives, and the vgGCF and model shares
 (measured by timing those calls alone on the same inputs).
 
-    python benchmarks/bench_tracker.py [--threads 2] [--frames 50] [--speakers 1 2]
+    python -m benchmarks.bench_tracker [--threads 2] [--frames 50] [--speakers 1 2]
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 import torch
-from _timing import run_times
 
 import avgeom
 from avgeom import vggcf
+from benchmarks._timing import run_times
 from stnet.model import STNet
 from stnet.model.stnet import TemplateFeatures
 from stnet.tracker import StreamingTracker, TrackerConfig

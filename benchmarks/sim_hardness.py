@@ -1,4 +1,4 @@
-"""Does each simulator condition break the modality it targets? `python benchmarks/sim_hardness.py`
+"""Does each simulator condition break the modality it targets? `python -m benchmarks.sim_hardness`
 
 For each condition, one scene of it (the `av16.3-sim:robust` test scene of that condition unless
 --seed-offset moves the seed) is simulated (cached under --out), and the baseline of the modality runs

@@ -11,7 +11,7 @@ Speech comes from espeak-ng when it is installed; otherwise a procedural voiced 
 (glottal pulse trains through vowel formant filters, filtered noise for fricatives, pauses). The table
 says which.
 
-    python benchmarks/speech_rt60_table.py [--sources N] [--c-sim 340]
+    python -m benchmarks.speech_rt60_table [--sources N] [--c-sim 340]
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -30,14 +29,11 @@ import scipy.signal
 import torch
 from pyroomacoustics.experimental import measure_rt60
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the shared source placement
-
-from _signals import sources_in_view
-
 import avgeom
 from avgeom import AcousticSetup, GCCStream, MapGrid, StGCFStream
 from avgeom.grids import image_grid
 from avgeom.roomsim import simulate
+from tests._signals import sources_in_view
 
 TEXT = "Please sit down at the table. The meeting starts in five minutes, so let us begin with the budget."
 RT60S = (0.0, 0.3, 0.6)

@@ -11,11 +11,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from _signals import delayed_noise
 
 import avgeom
 from stnet.data.media import ArrayAudio
 from stnet.data.sequence import GroundTruth, Sequence
+from tests._signals import delayed_noise
 
 FPS, FS, CAM = 25.0, 16000, "cam1"
 RADIUS = 14

@@ -13,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _signals import sources_in_view
 
 from avgeom import AcousticSetup, Framing, MapGrid, image_grid, stgcf
 from avgeom.roomsim import simulate
+from tests._signals import sources_in_view
 
 SOURCES = 24
 """Sources per camera."""

@@ -17,14 +17,14 @@ import soundfile as sf
 import torch
 from safetensors import safe_open
 from safetensors.torch import save_file
-from test_cli import stored_blobs
-from test_data_cav3d import root  # noqa: F401 (the CAV3D fixture)
 
 import avgeom
 from stnet.data import DataFormatError, read_av163_sequence
 from stnet.model import CheckpointError, GCFNet, STNet, load_checkpoint, save_checkpoint
 from stnet.model.presets import LITE
 from stnet.tracker import read_frame
+from tests.test_cli import stored_blobs
+from tests.test_data_cav3d import root  # noqa: F401 (the CAV3D fixture)
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _reference import plain_lag_index, plain_maps
-from _scenes import CAM, BlobSequence
 
 from avgeom import AcousticSetup, GCCStream, room_grid
 from stnet.baselines import track_csrt, track_gcf3d, track_stgcf
 from stnet.depth import MOUTH_OFFSET_M
+from tests._reference import plain_lag_index, plain_maps
+from tests._scenes import CAM, BlobSequence
 
 
 def moving_patch_video(n: int = 30, start=(60.0, 80.0), velocity=(3.0, 1.5)):

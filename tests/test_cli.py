@@ -41,7 +41,7 @@ def test_module_entry_point_reports_errors(tmp_path):
 
 def test_track_command_writes_every_output(tmp_path, rig, capsys):
     """`stnet track` on a sequence stored in the AV16.3 layout, with a (random) lite checkpoint."""
-    from _scenes import CAM
+    from tests._scenes import CAM
 
     n = 8
     folder, weights = stored_blobs(tmp_path, rig, frames=n)
@@ -58,10 +58,10 @@ def test_track_command_writes_every_output(tmp_path, rig, capsys):
 def stored_blobs(tmp_path, rig, **options):
     """A `BlobSequence` written in the AV16.3 layout, and a random lite checkpoint beside it."""
     import torch
-    from _scenes import CAM, BlobSequence
 
     from stnet.data.av163 import write_av163_sequence
     from stnet.model import STNet, save_checkpoint
+    from tests._scenes import CAM, BlobSequence
 
     blobs = BlobSequence(rig, **options)
     n = len(blobs.times)

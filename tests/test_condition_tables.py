@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _scenes import CAM, BlobSequence
 
 from stnet.commands import main
 from stnet.condition_tables import condition_scores, condition_tables, masked, view_labels
@@ -15,6 +14,7 @@ from stnet.sim import simulate
 from stnet.sim.labels import format_conditions, labels_from_rows
 from stnet.strict_json import loads_strict
 from stnet.tracks import Track
+from tests._scenes import CAM, BlobSequence
 
 DARK = tuple(range(5, 10))
 

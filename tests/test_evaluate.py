@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 import torch
-from _scenes import CAM, RADIUS, BlobSequence
 
 from stnet.evaluate import METHODS, evaluate, ground_truth, score, tables
 from stnet.model import STNet
 from stnet.tracks import Track
+from tests._scenes import CAM, RADIUS, BlobSequence
 
 
 @pytest.fixture(scope="module")

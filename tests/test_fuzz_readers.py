@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from test_cli import stored_blobs
 
 from stnet.data import DataFormatError, read_av163_sequence
 from stnet.data.av163 import read_boxes, read_flags, read_mouth2d, read_mouth3d, read_timings
@@ -21,6 +20,7 @@ from stnet.data.cav3d import read_cav3d_mouth3d, read_sync
 from stnet.data.media import ImageFolderFrames, WavAudio
 from stnet.model import CheckpointError, load_checkpoint
 from stnet.tracks import read_csv
+from tests.test_cli import stored_blobs
 
 TOKENS = ["nan", "-nan", "inf", "-inf", "1e999", "-1", "0", "", "x", "1.5", "99999999999999999999", "null",
           "[]", "{}", '"a"', "true", "-0", "00:00:99.99", "1,2"]

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _reference import reference_gcc
-from _signals import delayed_frame
 from hypothesis import given
 from hypothesis import strategies as st
 
 from avgeom.framing import Framing
 from avgeom.gcc import gcc_phat
 from avgeom.mics import all_pairs
+from tests._reference import reference_gcc
+from tests._signals import delayed_frame
 
 N = 640
 WINDOW = np.hamming(N)

@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _signals import source_frames
 from hypothesis import given
 from hypothesis import strategies as st
-from test_tdoa import av163_mics
 
 from avgeom.gcc import gcc_phat
 from avgeom.gcf import GCFOperator, gcf, gcf_at, gcf_fractional
 from avgeom.mics import all_pairs
 from avgeom.tdoa import lag_table, max_lag_samples
+from tests._signals import source_frames
+from tests.test_tdoa import av163_mics
 
 
 def plain_gcf(gcc: np.ndarray, lag_index: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:

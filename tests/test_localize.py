@@ -9,12 +9,12 @@ import numpy as np
 import pyroomacoustics as pra
 import pytest
 import torch
-from _signals import source_frames
 from hypothesis import given
 from hypothesis import strategies as st
 
 import avgeom
 from avgeom.roomsim import simulate
+from tests._signals import source_frames
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _reference import plain_lag_index, plain_mask, plain_stgcf, plain_vggcf
-from _signals import source_frames
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -25,6 +23,8 @@ from avgeom import (
     stgcf,
     vggcf,
 )
+from tests._reference import plain_lag_index, plain_mask, plain_stgcf, plain_vggcf
+from tests._signals import source_frames
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _scenes import BlobSequence
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -21,6 +20,7 @@ from stnet.baselines.pf import (
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import simulate
 from stnet.tracker import initial_boxes
+from tests._scenes import BlobSequence
 
 CAM = "cam1"
 

@@ -19,12 +19,12 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from test_cli import stored_blobs
 
 import stnet.commands.demo
 import stnet.commands.eval
 import stnet.commands.track
 from stnet.commands import main
+from tests.test_cli import stored_blobs
 
 
 @pytest.fixture(scope="module")
@@ -240,10 +240,10 @@ def test_init_box_larger_than_the_image_is_refused(tmp_path, blobs, capsys):
 def test_library_refuses_a_box_larger_than_the_image(rig):
     import numpy as np
     import torch
-    from _scenes import DEPTHS
 
     from stnet.model import STNet
     from stnet.tracker import StreamingTracker
+    from tests._scenes import DEPTHS
 
     torch.manual_seed(0)
     tracker = StreamingTracker(STNet("lite"), rig, "cam1", DEPTHS)

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
-from _scenes import folder_digest
 
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import SCENARIOS, SPLITS, make_scene, simulate
@@ -25,6 +24,7 @@ from stnet.sim.render import CameraRenderer, PersonState, exposure_at, pixel_ray
 from stnet.sim.scene import room_box_for
 from stnet.sim.truth import ground_truth
 from stnet.sim.voice import SPEECH_RMS, speech
+from tests._scenes import folder_digest
 
 FS = 16000
 C = 340.0

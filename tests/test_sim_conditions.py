@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 import pytest
-from _scenes import folder_digest
 
 from stnet.data.files import DataFormatError
 from stnet.sim import make_scene, read_conditions, simulate
@@ -22,6 +21,7 @@ from stnet.sim.render import CameraRenderer, PersonState, exposure_at
 from stnet.sim.splits import SPLITS
 from stnet.sim.truth import ground_truth
 from stnet.sim.voice import speech
+from tests._scenes import folder_digest
 
 FS = 16000
 

@@ -9,7 +9,6 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from _scenes import CAM, DEPTHS, FS, RADIUS, BlobSequence
 from torch import nn
 
 import avgeom
@@ -23,6 +22,7 @@ from stnet.tracker import (
     initial_boxes,
     track_sequence,
 )
+from tests._scenes import CAM, DEPTHS, FS, RADIUS, BlobSequence
 
 
 class ConstantQuality(nn.Module):

@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from _scenes import MovingFaceSequence
 from torch.utils.data import Subset
 
 from stnet.model import STNet, get_preset, load_checkpoint
@@ -33,6 +32,7 @@ from stnet.training import (
     train_stage,
 )
 from stnet.training.got10k import PairSet
+from tests._scenes import MovingFaceSequence
 
 TINY = get_preset("lite").replace(name="tiny", channels=(8, 8, 8, 8, 16), search_sizes=(144, 176))
 FAST = {"epochs": 2, "batch": 4}
@@ -199,10 +199,9 @@ def test_got10k_reader_and_pairs(tmp_path: Path) -> None:
 
 
 DDP_JOB = """
-import sys, torch
-sys.path.insert(0, {tests!r})  # this job runs outside pytest: the test helpers are plain modules there
-from _scenes import MovingFaceSequence
-from test_training import TINY
+import torch
+from tests._scenes import MovingFaceSequence
+from tests.test_training import TINY
 from stnet.training import DEFAULTS, build_task, init_processes, seed_everything, train_stage, SampleSet, split
 from stnet.training import cache_sequences
 from torch.utils.data import Subset
@@ -226,9 +225,9 @@ def test_ddp_two_processes_identical_weights(tmp_path: Path) -> None:
 
     job = tmp_path / "job.py"
     out = tmp_path / "out"
-    job.write_text(textwrap.dedent(DDP_JOB.format(tests=str(Path(__file__).parent), cache=str(tmp_path / "cache"),
+    job.write_text(textwrap.dedent(DDP_JOB.format(cache=str(tmp_path / "cache"),
                                                   out=str(out))))
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(Path(__file__).parents[1])}  # `tests` importable
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
