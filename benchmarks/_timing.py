@@ -1,4 +1,5 @@
-"""Wall-clock timing shared by the benchmark scripts (run them from the repository root as modules: `python -m benchmarks.bench_x`)."""
+"""Wall-clock timing shared by the benchmark scripts (run each from the repository root as a module:
+`python -m benchmarks.bench_x`)."""
 
 from __future__ import annotations
 
