@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fields import real_field
+
 
 @dataclass(frozen=True)
 class KalmanNoise:
@@ -44,10 +46,8 @@ class KalmanNoise:
 
     def __post_init__(self) -> None:
         for name in ("accel", "sigma_px", "sigma_audio", "init_speed", "max_speed", "restart_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
-        if not self.min_confidence >= 0:
-            raise ValueError(f"min_confidence: expected >= 0, got {self.min_confidence!r}")
+            real_field(getattr(self, name), f"KalmanNoise.{name}", 0.0, ends="(]")
+        real_field(self.min_confidence, "KalmanNoise.min_confidence", 0.0)
 
 
 TRAINED = KalmanNoise()

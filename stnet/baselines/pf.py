@@ -40,6 +40,7 @@ from avgeom import AcousticSetup, Camera, GCCStream, GCFOperator, gcf_at, room_g
 
 from ..crops import ImageBox
 from ..data.sequence import Sequence
+from ..fields import integer_field, real_field
 from ..sim.render import single_threaded
 from ..tracks import Track
 
@@ -80,22 +81,14 @@ class PFConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("face_height", "depth_spread", "acceleration", "visual_sharpness", "audio_sharpness",
-                    "audio_reference", "room_step")
-        for name in positive:
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"PFConfig.{name}: expected a positive number, got {value!r}")
+        for name in ("face_height", "depth_spread", "acceleration", "visual_sharpness", "audio_sharpness",
+                     "audio_reference", "room_step"):
+            real_field(getattr(self, name), f"PFConfig.{name}", 0.0, ends="(]")
         for name in ("particles", "hue_bins", "sat_bins", "val_bins", "audio_frames"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"PFConfig.{name}: expected an integer >= 1, got {value!r}")
+            integer_field(getattr(self, name), f"PFConfig.{name}", 1)
         for name in ("damping", "min_saturation", "min_value", "resample_below"):
-            value = getattr(self, name)
-            if not 0 <= value <= 1:
-                raise ValueError(f"PFConfig.{name}: expected a number in [0, 1], got {value!r}")
-        if not self.jitter >= 0:
-            raise ValueError(f"PFConfig.jitter: expected a number >= 0, got {self.jitter!r}")
+            real_field(getattr(self, name), f"PFConfig.{name}", 0.0, 1.0)
+        real_field(self.jitter, "PFConfig.jitter", 0.0)
 
 
 # --- pieces -----------------------------------------------------------------------------------------------

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from ..fields import integer_field, real_field
+
 _CHOICES: dict[str, tuple[str, ...]] = {
     "audio_head": ("fc", "none"),
     "gcf_head": ("mlp3", "fc"),
@@ -109,9 +111,9 @@ class STNetConfig:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"STNetConfig.name: expected a non-empty string, got {self.name!r}")
         for field, high in _INTEGERS.items():
-            _integer(getattr(self, field), field, 1, high)
+            integer_field(getattr(self, field), f"STNetConfig.{field}", 1, high)
         for field, (low, high, ends) in _REALS.items():
-            _real(getattr(self, field), field, low, high, ends)
+            real_field(getattr(self, field), f"STNetConfig.{field}", low, high, ends)
         for field in _SWITCHES:
             if not isinstance(getattr(self, field), bool):
                 raise ValueError(f"STNetConfig.{field}: expected true or false, got {getattr(self, field)!r}")
@@ -120,15 +122,16 @@ class STNetConfig:
                 raise ValueError(f"STNetConfig.{field}: expected one of {choices}, got {getattr(self, field)!r}")
         search = _entries(self.search_sizes, "search_sizes", range(1, 9))
         for i, size in enumerate(search):
-            _integer(size, f"search_sizes[{i}]", 1, MAX_SIDE)
+            integer_field(size, f"STNetConfig.search_sizes[{i}]", 1, MAX_SIDE)
         channels = _entries(self.channels, "channels", range(5, 6))
-        if any(_integer(c, f"channels[{i}]", 2, MAX_CHANNELS) % 2 for i, c in enumerate(channels)):
+        if any(integer_field(c, f"STNetConfig.channels[{i}]", 2, MAX_CHANNELS) % 2 for i, c in enumerate(channels)):
             raise ValueError(f"STNetConfig.channels: expected even widths (2 groups), got {channels}")
         if channels[-1] % self.heads or channels[-1] % 4:
             raise ValueError(f"STNetConfig.channels[-1] = {channels[-1]}: expected a multiple of heads = "
                              f"{self.heads} and of 4")
         gcf_range = _entries(self.gcf_range, "gcf_range", range(2, 3))
-        low, high = (_real(v, f"gcf_range[{i}]", -math.inf, math.inf, "()") for i, v in enumerate(gcf_range))
+        low, high = (real_field(v, f"STNetConfig.gcf_range[{i}]", -math.inf, math.inf, "()")
+                     for i, v in enumerate(gcf_range))
         if not low < high:
             raise ValueError(f"STNetConfig.gcf_range: expected low < high, got {gcf_range}")
         if self.theta_v is not None and (isinstance(self.theta_v, bool) or not isinstance(self.theta_v, (int, float))
@@ -169,23 +172,6 @@ class STNetConfig:
     def replace(self, **changes: Any) -> STNetConfig:
         """A copy with some fields changed (unknown names raise TypeError)."""
         return dataclasses.replace(self, **changes)
-
-def _integer(value: Any, field: str, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ValueError(f"STNetConfig.{field}: expected an integer in [{low}, {high}], got {value!r}")
-    return value
-
-
-def _real(value: Any, field: str, low: float, high: float, ends: str) -> float:
-    """`value` if it is a finite number inside the interval (`ends`: "[]", "[)", "(]" or "()")."""
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-    if ok:
-        ok = (value >= low if ends[0] == "[" else value > low) and (value <= high if ends[1] == "]" else value < high)
-    if not ok:
-        raise ValueError(f"STNetConfig.{field}: expected a finite number in {ends[0]}{low}, {high}{ends[1]}, "
-                         f"got {value!r}")
-    return float(value)
-
 
 def _entries(value: Any, field: str, lengths: range) -> tuple:
     """`value` (a list or tuple of `lengths` entries) as a tuple."""
