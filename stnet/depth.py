@@ -112,7 +112,7 @@ def ray_depth_range(camera: Camera, uv: Any, box: Box3, offset: Any = None) -> t
     """Camera-frame depths (near, far) m where the ray through pixel `uv` (2,), shifted by the world
     `offset` (3,) m (see `ray_depth`), is inside `box`; None when it misses it (or the lens cannot
     image `uv`)."""
-    return _segment(*_ray(camera, uv, offset), box)
+    return _segment(*camera_ray(camera, uv, offset), box)
 
 
 def _segment(origin: torch.Tensor, direction: torch.Tensor, box: Box3) -> tuple[float, float] | None:
@@ -142,7 +142,7 @@ def ray_depth(field: PooledGCF, camera: Camera, uv: Any, box: Box3, offset: Any 
     offset, and `RayDepth.point` is the source (the mouth), `depth` the tracked point's depth."""
     if not (0 < refine_step <= step):
         raise ValueError(f"step, refine_step: expected 0 < refine_step <= step metres, got {step}, {refine_step}")
-    return _search(field, *_ray(camera, uv, offset), box, step, refine_step)
+    return _search(field, *camera_ray(camera, uv, offset), box, step, refine_step)
 
 
 def _search(field: PooledGCF, centre: torch.Tensor, direction: torch.Tensor, box: Box3, step: float,
@@ -197,7 +197,7 @@ class DepthTrack:
             kf.predict(max(0.0, t - self.time))
         self.time = t
         field = PooledGCF(gcc, self.setup)
-        line = _ray(self.camera, uv, self.offset)  # one back-projection (lens undistortion) per frame
+        line = camera_ray(self.camera, uv, self.offset)  # one back-projection (lens undistortion) per frame
         found = _search(field, *line, self.box, self.step, REFINE_STEP)
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
         audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
@@ -274,7 +274,7 @@ def _resampler(width: int, upsample: int) -> torch.Tensor:
     return gcf_fractional(basis, positions[:, None])
 
 
-def _ray(camera: Camera, uv: Any, offset: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
+def camera_ray(camera: Camera, uv: Any, offset: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
     """The ray through pixel uv as origin (3,) (the optical centre + `offset`) and world displacement (3,)
     per metre of camera depth: point(d) = origin + d direction."""
     uv_t = torch.as_tensor(uv, dtype=torch.float64).reshape(2)

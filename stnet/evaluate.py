@@ -26,6 +26,7 @@ from .baselines import track_csrt, track_gcf3d, track_pf, track_stgcf, track_vis
 from .data import Sequence, default_depths
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
+from .multicam import FusionConfig, fuse
 from .schema import METRIC_UNITS
 from .tracker import TrackerConfig, initial_boxes, track_sequence
 from .tracks import Track
@@ -43,6 +44,8 @@ METHOD_DESCRIPTIONS = {
     "csrt": "OpenCV's CSRT correlation-filter tracker from the same initial face box (a visual peer)",
     "pf": "an audio-visual particle filter in 3D: colour histograms and the GCF at each particle, fused by "
           "their reliability (a classical peer, docs/peers.md)",
+    "stnet-fused": "the stnet tracks of every camera of the sequence fused into one 3D track per speaker "
+                   "(`stnet.multicam`), projected back into each camera (`--fuse`)",
 }
 """What each method name in the tables means (the legend of metrics.md and results.md)."""
 
@@ -53,9 +56,13 @@ def method_legend(rows: list[dict]) -> str:
     return "Methods:\n\n" + "\n".join(f"- `{m}`: {METHOD_DESCRIPTIONS.get(m, '(no description)')}" for m in names)
 
 
+AXIS_UNITS = {f"mae_{a}_m": f"mean absolute error of world {a}, metres" for a in "xyz"}
+"""Units of the per-axis 3D errors of a score row."""
+
+
 def metrics_document(rows: list[dict]) -> dict:
     """The JSON document of score rows: their units, the method legend and the rows."""
-    return {"units": METRIC_UNITS, "methods": {m: METHOD_DESCRIPTIONS.get(m, "") for m in
+    return {"units": {**METRIC_UNITS, **AXIS_UNITS}, "methods": {m: METHOD_DESCRIPTIONS.get(m, "") for m in
                                                 dict.fromkeys(r["method"] for r in rows)}, "rows": rows}
 
 
@@ -130,6 +137,7 @@ def score(sequence: Sequence, cam: str, tracks: list[Track], method: str, truth:
     gate = image_gate(cam_.width, cam_.height)
     row = {"sequence": sequence.name, "camera": cam, "method": method, "persons": len(persons),
            "mae_px": mae(uv, gt2d), "mae_3d_m": mae(xyz, gt3d), "acc": acc(uv, gt2d, diagonal)}
+    row.update({f"mae_{a}_m": mae(xyz[..., k:k + 1], gt3d[..., k:k + 1]) for k, a in enumerate("xyz")})
     # MOT: only frames with ground truth count; estimates on frames without it are not judged
     one_per_target = all(t.speaker in persons for t in tracks)  # else audio only: one estimate per frame
     if one_per_target:
@@ -161,6 +169,35 @@ def runs(views: list[tuple[Sequence, str]], model: STNet | None, methods: tuple[
             for method in methods:
                 yield Run(seq, cam, method, run_method(method, model, seq, cam, config), truth)
                 bar.update()
+
+
+def fused_runs(stnet_runs: list[Run], fusion: FusionConfig | None = None,
+               config: TrackerConfig | None = None) -> Iterator[Run]:
+    """The "stnet-fused" runs: per sequence, the stnet tracks of all its cameras among `stnet_runs` fused
+    (`stnet.multicam.fuse`), one run per camera with the fused tracks projected into it."""
+    groups: dict[str, list[Run]] = {}
+    for r in stnet_runs:
+        groups.setdefault(r.sequence.name, []).append(r)
+    z_offset = (config or TrackerConfig()).z_offset_m
+    for group in groups.values():
+        rig = group[0].sequence.rig
+        fused = fuse({r.camera: r.tracks for r in group}, rig, {r.camera: r.sequence.frame_times(r.camera)
+                                                                for r in group}, fusion, z_offset)
+        for r in group:
+            yield Run(r.sequence, r.camera, "stnet-fused", fused.per_camera[r.camera], r.truth)
+
+
+def axis_table(rows: list[dict]) -> str:
+    """Markdown: the 3D MAE and its x, y, z parts (m) per method, averaged over the SOT and the MOT rows
+    (methods without 3D left out)."""
+    out = ["### 3D error per axis (m)", "", "| method | kind | 3D | x | y | z |", "|---|---|---|---|---|---|"]
+    for m in dict.fromkeys(r["method"] for r in rows):
+        for kind, keep in (("SOT", lambda r: r["persons"] == 1), ("MOT", lambda r: r["persons"] > 1)):
+            sel = [r for r in rows if r["method"] == m and keep(r)]
+            values = [_mean([r.get(k, math.nan) for r in sel]) for k in ("mae_3d_m", *AXIS_UNITS)]
+            if sel and math.isfinite(values[0]):
+                out.append(f"| {m} | {kind} | " + " | ".join(_fmt(v) for v in values) + " |")
+    return "\n".join(out) + "\n" if len(out) > 4 else ""
 
 
 def evaluate(sequences: list[Sequence], model: STNet, cameras: list[str] | None = None,

@@ -101,6 +101,11 @@ class ConstantVelocityKalman:
         if speed > self.noise.max_speed:
             self.x[3:] *= self.noise.max_speed / speed
 
+    def hold(self) -> None:
+        """Set the velocity to 0 (its covariance kept): the point stays where it is until measured again."""
+        if self.x is not None:
+            self.x[3:] = 0.0
+
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
         """Measurement z (k,) = H (k, 3) position + noise of covariance R (k, k)."""
         if self.x is None or self.P is None:

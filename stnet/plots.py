@@ -220,6 +220,44 @@ def snapshots(sequence: Recording, cam: str, tracks: Sequence[Track], depths: An
     return out
 
 
+def plot_trajectories3d(tracks: Sequence[Any], rig: Any, path: str | Path,
+                        truth: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None, title: str = "") -> Path:
+    """The fused 3D tracks beside the 3D ground truth: left the top view of the room (x, y) with the
+    cameras and microphones, right the height z over time, one colour per speaker. `tracks` have
+    speaker, times (F,) s and xyz (F, 3) m (`stnet.multicam.FusedTrack`); `truth` {speaker: (times (T,)
+    s, mouth (T, 3) m)}. Writes a PNG and returns its path."""
+    fig, (top, height) = plt.subplots(1, 2, figsize=(13, 5.6), gridspec_kw={"width_ratios": [1, 1.3]})
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, tr in enumerate(tracks):
+        c = colours[i % len(colours)]
+        top.plot(tr.xyz[:, 0], tr.xyz[:, 1], "-", color=c, lw=1.2, label=f"{tr.speaker} (fused estimate)")
+        height.plot(tr.times, tr.xyz[:, 2], "-", color=c, lw=1.2, label=f"{tr.speaker} (fused estimate)")
+        if truth is not None and tr.speaker in truth:
+            t, g = truth[tr.speaker]
+            top.plot(g[:, 0], g[:, 1], ":", color=c, lw=1.4, label=f"{tr.speaker} (3D ground truth)")
+            height.plot(t, g[:, 2], ":", color=c, lw=1.4, label=f"{tr.speaker} (3D ground truth)")
+    lo, hi = (b.numpy() for b in rig.source_box)
+    top.add_patch(plt.Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls="--", color="grey"))
+    mics = rig.mics.positions.numpy()
+    top.scatter(*mics[:, :2].T, s=8, c="k", label="microphones")
+    for name, camera in rig.cameras.items():
+        top.scatter(*camera.center.numpy()[:2], marker="^", s=70, label=name)
+    top.set_aspect("equal")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("top view (world)")
+    height.set_xlabel("time (s, audio clock)")
+    height.set_ylabel("z (m, world)")
+    height.set_title("height over time")
+    height.grid(alpha=0.3)
+    height.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    top.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, frameon=False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def _unmasked(values: np.ndarray) -> np.ma.MaskedArray:
     """Grid points outside the source box carry exactly 0: drawn transparent."""
     return np.ma.masked_equal(np.asarray(values), 0.0)
@@ -241,4 +279,4 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
 
 
 __all__ = ["MapRecorder", "MapSnapshot", "SpeakerMap", "full_image_maps", "plot_acoustic_maps", "plot_errors",
-           "snapshot_frames", "snapshots", "state_category"]
+           "plot_trajectories3d", "snapshot_frames", "snapshots", "state_category"]

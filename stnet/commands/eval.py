@@ -13,7 +13,7 @@ from ..condition_tables import condition_scores, condition_tables, view_labels
 from ..data import Sequence
 from ..data.av163 import read_av163_sequence
 from ..data.view import SequenceView
-from ..evaluate import METHODS, method_legend, metrics_document, runs, score, tables
+from ..evaluate import METHODS, axis_table, fused_runs, method_legend, metrics_document, runs, score, tables
 from ..model import STNet, load_model
 from ..protocols import PROTOCOLS, evaluate_protocol, open_protocol, protocol_tables
 from ..sim.pipeline import split_sequences
@@ -41,6 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", type=Path, default=None, help="STNet checkpoint (default: shipped weights)")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
+    p.add_argument("--fuse", action="store_true",
+                   help="also fuse each sequence's stnet tracks over its cameras into one 3D track per speaker "
+                        "(method stnet-fused, scored on every camera; needs stnet in --methods)")
     add_tracker_options(p)
     p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
                    help="the paper's protocol on your copy of a real corpus (with --data): its test sequences, "
@@ -68,20 +71,25 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
     unknown = set(methods) - set(METHODS)
     if unknown:
         raise ValueError(f"--methods: unknown {sorted(unknown)}; expected a subset of {', '.join(METHODS)}")
+    if args.fuse and "stnet" not in methods:
+        raise ValueError("--fuse fuses the stnet tracks of each camera: add stnet to --methods")
     model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
     config = tracker_config(args)
     if args.protocol or args.data or args.sequences or args.max_frames is not None:
         return run_protocol(args, methods, model, config, out)
     sources = args.sources or [args.split]
     views = select_views(load_sources(sources), args.cameras.split(",") if args.cameras else None, args.quick)
-    rows, by_condition = [], []
+    rows, by_condition, stnet_runs = [], [], []
     for r in runs(views, model, methods, config=config):
+        if args.fuse and r.method == "stnet":
+            stnet_runs.append(r)
         rows.append(score(r.sequence, r.camera, r.tracks, r.method, r.truth))
         by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
                                          view_labels(r.sequence, r.camera))
+    rows += [score(f.sequence, f.camera, f.tracks, f.method, f.truth) for f in fused_runs(stnet_runs, config=config)]
     md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
-          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + condition_tables(by_condition)
-          + "\n" + method_legend(rows))
+          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + axis_table(rows)
+          + condition_tables(by_condition) + "\n" + method_legend(rows))
     write_text(out / "results.md", md + "\n")
     write_text(out / "results.json", to_json({**metrics_document(rows), "conditions": by_condition}, indent=1)
                + "\n")

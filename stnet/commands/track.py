@@ -1,6 +1,8 @@
-"""`stnet track`: track the speakers of a sequence on one camera and write CSV, JSON, plots and a video.
+"""`stnet track`: track the speakers of a sequence on one camera (or several, fused in 3D) and write CSV, JSON,
+plots and a video.
 
     stnet track path/to/seq24-2p-0111 --camera cam1 --weights run/stnet.safetensors --out out/
+    stnet track path/to/seq24-2p-0111 --cameras cam1,cam2,cam3 --out out/   # one fused 3D track per speaker
 
 The sequence is a folder in the AV16.3 layout (real corpus or `stnet simulate` output), or a CAV3D
 sequence given as ROOT::seqNN. Initial boxes default to each person's first ground-truth face box.
@@ -16,7 +18,16 @@ from ..crops import ImageBox
 from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
 from ..evaluate import ground_truth
 from ..model import load_model
-from ..plots import MapRecorder, full_image_maps, plot_acoustic_maps, plot_errors, snapshot_frames, snapshots
+from ..multicam import track_cameras, write_fused_csv, write_fused_json
+from ..plots import (
+    MapRecorder,
+    full_image_maps,
+    plot_acoustic_maps,
+    plot_errors,
+    plot_trajectories3d,
+    snapshot_frames,
+    snapshots,
+)
 from ..schema import write_tracks_schema
 from ..tracker import TrackerConfig, check_box, initial_boxes, track_sequence
 from ..tracks import Track, write_csv, write_json
@@ -28,6 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("sequence", help="AV16.3-layout sequence folder, or ROOT::seqNN for CAV3D")
     p.add_argument("--camera", default="cam1", help="camera to track on (default: cam1)")
+    p.add_argument("--cameras", default=None, metavar="CAM1,CAM2,...",
+                   help="track on each of these cameras and fuse them into one 3D track per speaker (tracks3d.csv, "
+                        "tracks3d.json, trajectories3d.png, and one folder of per-camera files each); the first is "
+                        "the reference camera whose frames the 3D track follows")
     p.add_argument("--init", action="append", default=[], metavar="SPEAKER=X,Y,W,H",
                    help="initial face box on frame 0 (pixels, 0-based); repeat per speaker")
     p.add_argument("--weights", type=Path, default=None,
@@ -83,6 +98,8 @@ def parse_boxes(specs: list[str]) -> dict[str, ImageBox] | None:
 
 
 def run(args: argparse.Namespace) -> dict:
+    if args.cameras is not None:
+        return run_cameras(args)
     with staged_files(args.out, "--out") as tmp:  # --out checked first; a failure leaves no partial output
         model = load_model(args.weights)
         sequence = open_sequence(args.sequence)
@@ -105,6 +122,51 @@ def run(args: argparse.Namespace) -> dict:
                "states": {t.speaker: {s: t.state.count(s) for s in sorted(set(t.state))} for t in tracks}}
     if not args.json:
         print(f"tracked {len(tracks)} speaker(s) over {summary['frames']} frames of {sequence.name} {args.camera}")
+        for f in summary["files"]:
+            print(f"  wrote {f}")
+    return summary
+
+
+def run_cameras(args: argparse.Namespace) -> dict:
+    """`stnet track SEQ --cameras cam1,cam2,...`: every camera tracked, then fused (`stnet.multicam`)."""
+    cameras = [c for c in args.cameras.split(",") if c]
+    if args.init:
+        raise ValueError("--init: initial boxes are per camera; with --cameras each camera starts from the ground "
+                         "truth's first face boxes")
+    if args.video or args.maps:
+        raise ValueError("--video, --maps: not available with --cameras; run one camera with --camera")
+    if not cameras or len(set(cameras)) != len(cameras):
+        raise ValueError(f"--cameras {args.cameras}: expected distinct camera names separated by commas")
+    with staged_files(args.out, "--out") as tmp:
+        model = load_model(args.weights)
+        sequence = open_sequence(args.sequence)
+        missing = [c for c in cameras if c not in sequence.cameras]
+        if missing:
+            raise ValueError(f"--cameras: {', '.join(missing)} not in the sequence; it has "
+                             f"{', '.join(sequence.cameras)}")
+        config = tracker_config(args)
+        result = track_cameras(model, sequence, cameras, config=config)
+        fused = result.fused
+        meta = {"sequence": sequence.name, "cameras": cameras}
+        files = [write_fused_csv(fused, tmp / "tracks3d.csv"), tmp / "tracks3d.schema.json",
+                 write_fused_json(fused, tmp / "tracks3d.json", **meta)]
+        reference = sequence.truth(fused.reference)
+        truth = {p: (sequence.frame_times(fused.reference), g.mouth3d) for p, g in reference.items()}
+        files.append(plot_trajectories3d(fused.tracks, sequence.rig, tmp / "trajectories3d.png", truth,
+                                         f"{sequence.name}: fused 3D tracks ({', '.join(cameras)})"))
+        for cam in cameras:
+            (tmp / cam).mkdir()
+            write_outputs(sequence, cam, fused.per_camera[cam], tmp / cam, thresholds=(config.theta1, config.theta2))
+            write_csv(result.single[cam], tmp / cam / "tracker.csv")
+            files.append(tmp / cam)
+    summary = {"sequence": sequence.name, "cameras": cameras, "reference_camera": fused.reference,
+               "speakers": [t.speaker for t in fused.tracks],
+               "frames": int(max((len(t.frames) for t in fused.tracks), default=0)),
+               "files": [str(args.out / f.name) for f in files],
+               "states": {t.speaker: {s: t.state.count(s) for s in sorted(set(t.state))} for t in fused.tracks}}
+    if not args.json:
+        print(f"tracked {len(fused.tracks)} speaker(s) on {', '.join(cameras)} of {sequence.name}, fused in 3D over "
+              f"{summary['frames']} frames of {fused.reference}")
         for f in summary["files"]:
             print(f"  wrote {f}")
     return summary

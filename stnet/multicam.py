@@ -1,0 +1,492 @@
+"""Several cameras, one 3D track per speaker: the per-camera STNet tracks fused by weighted triangulation
+and a 3D constant-velocity Kalman filter, then projected back into every camera.
+
+Each camera is tracked on its own (`stnet.tracker.track_sequence`); the fusion then runs over the
+reference camera's frame times (the first camera given), per speaker:
+
+1. **Observations.** Each camera's estimate at that time: image position, ray direction and its own
+   3D point (`Estimate` x, y, z: the audio's depth along that camera's ray) linearly interpolated
+   between its two nearest frames; quality and state of the nearest frame.
+2. **Reliability.** A camera is dropped for the frame when its quality q is below `min_quality`, its
+   state carries a tag of `drop_tags` (no face seen, clamped at the image edge: out of view, unreadable
+   frame), or (consensus) its image position is farther than `gate_px` from the projection of the
+   point all kept cameras triangulate (the farthest is dropped and the rest triangulated again while
+   two or more remain).
+3. **Triangulation of the head.** The cameras track the face-box centre, the centre of the head. Its
+   weighted least-squares point: each kept camera's ray constrains the two directions across it with
+   the pixel error hypot(`sigma_px`, e(q)) times depth / focal length, e(q) the image error the quality
+   score predicts (the QAM label 2 / (exp(0.05 e) + 1) inverted: `predicted_error_px`); the audio
+   enters as the median of the kept cameras' 3D points, an isotropic point of error `sigma_audio`
+   (weak: all cameras hear through the same microphones, and it is the mouth, not the head centre).
+4. **Smoothing.** The same measurements update a constant-velocity Kalman filter of the head
+   (`stnet.kalman`, motion noise `kalman`), kept in the rig's source box; it restarts at the
+   triangulated point when two or more cameras agree on one farther than `kalman.restart_m` from it,
+   and stays where it is (velocity 0, state `coast`) while no camera is kept.
+5. **The mouth.** The sound, and the ground truth, come from the mouth, on the front of the head:
+   `mouth_drop_m` below the head centre and `mouth_forward_m` ahead of it in the facing direction
+   (both the median over the training split's scenes). The facing direction is a running mean, at
+   `facing_rate` per frame, of unit vectors: from the head towards the audio point, turned towards the
+   walking direction as the head's speed reaches `walk_speed` (weight `walk_weight`: people face
+   where they walk). Where these cues disagree the mean is shorter than 1, and the mouth estimate
+   moves towards the point below the head centre.
+
+The fused head is projected back into every camera at that camera's own frame times (the face-box
+centre, the 2D the trackers and their ground truth use): `FusedTracks.per_camera`. The fusion runs
+after the cameras were tracked; it does not feed the fused point back into a camera's tracker (a
+drifted camera is dropped while it disagrees, not corrected).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from avgeom import Camera, Rig
+
+from .atomic import atomic_path, write_text
+from .data import Sequence as Recording
+from .fields import real_field
+from .kalman import ConstantVelocityKalman, KalmanNoise, ray_measurement
+from .model import STNet
+from .schema import CLOCK, PIXELS, WORLD
+from .strict_json import to_json
+from .tracker import TrackerConfig, track_sequence
+from .tracks import Track
+
+FUSED_KALMAN = KalmanNoise(accel=0.1, restart_m=0.5)
+"""The fused filter's noise levels (only accel, init_speed, max_speed and restart_m are used: the
+measurement errors are `FusionConfig`'s); tuned on the training split (docs/tracker.md)."""
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Switches of the multi-camera fusion (module docstring).
+
+    sigma_px: pixel error of a camera's ray at q = 1, px (added in quadrature to the error q predicts;
+    `quality_weights=False` uses sigma_px alone). sigma_audio: error of the cameras' audio point, m.
+    min_quality: cameras with q below it are dropped. drop_tags: state tags that drop a camera.
+    gate_px: a camera whose image position is farther than this from the consensus point's projection
+    is dropped. max_gap_s: a camera's estimate is interpolated only between frames at most this far
+    apart (s). kalman: the fused filter's motion noise and limits. mouth_drop_m, mouth_forward_m: the
+    mouth below and ahead of the head centre, m. facing_rate: weight of each frame's facing cue in the
+    running mean (per frame). walk_weight, walk_speed: the walking direction's weight in the facing
+    cue, full from walk_speed m/s on."""
+
+    sigma_px: float = 2.0
+    quality_weights: bool = True
+    sigma_audio: float = 0.3
+    min_quality: float = 0.5
+    drop_tags: tuple[str, ...] = ("no-face", "clamped", "bad-frame")
+    gate_px: float = 20.0
+    max_gap_s: float = 0.1
+    kalman: KalmanNoise = FUSED_KALMAN
+    mouth_drop_m: float = -0.056
+    mouth_forward_m: float = 0.088
+    facing_rate: float = 0.1
+    walk_weight: float = 10.0
+    walk_speed: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_px", "sigma_audio", "gate_px", "max_gap_s", "walk_speed"):
+            real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
+        real_field(self.min_quality, "FusionConfig.min_quality", 0.0, 1.0)
+        real_field(self.mouth_drop_m, "FusionConfig.mouth_drop_m", -0.5, 0.5)
+        real_field(self.mouth_forward_m, "FusionConfig.mouth_forward_m", 0.0, 0.5)
+        real_field(self.facing_rate, "FusionConfig.facing_rate", 0.0, 1.0, ends="(]")
+        real_field(self.walk_weight, "FusionConfig.walk_weight", 0.0)
+
+
+@dataclass
+class FusedTrack:
+    """One speaker's fused 3D track on the reference camera's frames: frames (F,) (that camera's indices),
+    times (F,) s (audio clock), xyz (F, 3) world m (the mouth; NaN before the filter starts),
+    cameras (F,) the cameras used on each frame, joined by "+" ("" for none), state (F,): "fused" (two
+    or more cameras), "single" (one), "coast" (none: the filter's prediction), and residual_px (F,) the
+    largest image distance between a used camera's estimate and the fused point's projection."""
+
+    speaker: str
+    frames: np.ndarray
+    times: np.ndarray
+    xyz: np.ndarray
+    cameras: list[str] = field(default_factory=list)
+    state: list[str] = field(default_factory=list)
+    residual_px: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+
+class FusedTracks(NamedTuple):
+    """The result of `fuse`: one `FusedTrack` per speaker, `reference` the camera whose frame times they
+    follow, and `per_camera` {camera: [Track]}: the fused point projected into each camera at its own
+    frame times (uv px, xyz m, that camera's quality q, state "fused" where the camera was used, else
+    "not-used", or "coast")."""
+
+    tracks: list[FusedTrack]
+    reference: str
+    per_camera: dict[str, list[Track]]
+
+
+class MultiCameraResult(NamedTuple):
+    """`track_cameras`: the fused tracks and each camera's own tracker output {camera: [Track]}."""
+
+    fused: FusedTracks
+    single: dict[str, list[Track]]
+
+
+def predicted_error_px(quality: Any, xi: float = 2.0, kappa: float = 0.05) -> np.ndarray:
+    """The image error (px) the quality score q predicts: the inverse of the QAM label
+    q = xi / (exp(kappa e) + 1) (`stnet.model.losses.qam_label`), e = ln(xi / q - 1) / kappa, 0 for
+    q >= 1 and infinite for q <= 0 (or NaN)."""
+    q = np.asarray(quality, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.log(xi / q - 1.0) / kappa
+    return np.where(q >= xi / 2, 0.0, np.where(np.isfinite(e) & (q > 0), e, np.inf))
+
+
+class Ray(NamedTuple):
+    """A camera's ray in world metres: point(d) = origin + d direction, d its camera depth (direction per
+    metre of depth), with the pixel error sigma_px and the camera's focal length px."""
+
+    origin: np.ndarray
+    direction: np.ndarray
+    sigma_px: float
+    focal_px: float
+
+
+def ray_rows(ray: Ray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (z (2,), H (2, 3), R (2, 2)) measurement of a point on `ray`, its error taken at `point`'s depth."""
+    depth = max(float((point - ray.origin) @ ray.direction / (ray.direction @ ray.direction)), 0.1)
+    return ray_measurement(ray.origin, ray.direction, depth, ray.focal_px, ray.sigma_px)
+
+
+def triangulate(rays: Sequence[Ray], audio: np.ndarray | None = None, sigma_audio: float = 0.3,
+                start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The weighted least-squares point (3,) m of `rays` (each across its direction, error sigma_px at
+    the point's depth) and the `audio` point (3,) m of isotropic error `sigma_audio`, with its covariance
+    (3, 3) m^2; None when they do not fix a point (one ray and no audio, or parallel rays). The errors
+    depend on the depth, so the point is solved twice: first at `start`'s depths (default: the audio
+    point, else 3 m), then at the first solution's."""
+    if audio is None and len(rays) < 2:
+        return None
+    guess = audio if audio is not None else (start if start is not None else None)
+    point = None
+    for _ in range(2):
+        info, rhs = np.zeros((3, 3)), np.zeros(3)
+        for ray in rays:
+            at = guess if guess is not None else ray.origin + 3.0 * ray.direction
+            z, H, R = ray_rows(ray, at)
+            w = np.linalg.inv(R)
+            info += H.T @ w @ H
+            rhs += H.T @ w @ z
+        if audio is not None:
+            info += np.eye(3) / sigma_audio**2
+            rhs += audio / sigma_audio**2
+        if np.linalg.cond(info) > 1e12:
+            return None
+        point = np.linalg.solve(info, rhs)
+        guess = point
+    assert point is not None
+    return point, np.linalg.inv(info)
+
+
+@dataclass
+class _Camera:
+    """One camera's track of one speaker, prepared for the fusion: frame times (F,), image positions
+    (F, 2) px, the rays' directions (F, 3) (world displacement per metre of depth, NaN where the lens
+    cannot image the pixel), the per-camera 3D points (F, 3) m (z_offset removed), quality (F,), state."""
+
+    name: str
+    camera: Camera
+    times: np.ndarray
+    uv: np.ndarray
+    directions: np.ndarray
+    xyz: np.ndarray
+    quality: np.ndarray
+    state: list[str]
+
+    @classmethod
+    def of(cls, name: str, camera: Camera, track: Track, shift: np.ndarray) -> _Camera:
+        origin = camera.center.to(torch.float64)
+        rays = camera.backproject(np.asarray(track.uv, dtype=float), np.ones(len(track.frames))) - origin.numpy()
+        return cls(name, camera, track.times, track.uv, rays, track.xyz - shift, track.quality, track.state)
+
+    def at(self, t: float, max_gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, str] | None:
+        """(uv (2,), ray direction (3,), 3D point (3,), q, state) at time t, interpolated between the
+        bracketing frames; None outside the track or where they are more than `max_gap` s apart."""
+        ts = self.times
+        if len(ts) == 0 or t < ts[0] - 1e-9 or t > ts[-1] + 1e-9:
+            return None
+        j = int(np.searchsorted(ts, t - 1e-9))
+        if abs(ts[j] - t) < 1e-9:
+            i = j
+            a = 0.0
+        else:
+            i = j - 1
+            if ts[j] - ts[i] > max_gap:
+                return None
+            a = (t - ts[i]) / (ts[j] - ts[i])
+        near = i if a < 0.5 else j
+
+        def mix(x: np.ndarray) -> np.ndarray:
+            return (1 - a) * x[i] + a * x[j]
+        return mix(self.uv), mix(self.directions), mix(self.xyz), float(self.quality[near]), self.state[near]
+
+
+def fuse(tracks: Mapping[str, Sequence[Track]], rig: Rig, frame_times: Mapping[str, np.ndarray],
+         config: FusionConfig | None = None, z_offset_m: float = 0.0) -> FusedTracks:
+    """Fuse per-camera tracks {camera: [Track]} (the trackers' output, e.g. `track_sequence`'s) into one
+    3D track per speaker on the first camera's frame times, and project it into every camera.
+
+    frame_times {camera: (F,) s}: each camera's video frame times (`Sequence.frame_times`). z_offset_m:
+    the trackers' `TrackerConfig.z_offset_m` (taken off their 3D points, put back on the fused ones)."""
+    config = config or FusionConfig()
+    if not tracks:
+        raise ValueError("tracks: expected the tracks of at least one camera")
+    for name in tracks:
+        if name not in rig.cameras:
+            raise KeyError(f"tracks: no camera {name!r} in the rig; cameras: {', '.join(rig.cameras)}")
+        if name not in frame_times:
+            raise KeyError(f"frame_times: no frame times for camera {name!r}")
+    reference = next(iter(tracks))
+    shift = np.array([0.0, 0.0, z_offset_m])
+    times = np.asarray(frame_times[reference], dtype=float)
+    fused, heads = [], []
+    for speaker in dict.fromkeys(t.speaker for ts in tracks.values() for t in ts):
+        views = [_Camera.of(name, rig.cameras[name], t, shift) for name, ts in tracks.items() for t in ts
+                 if t.speaker == speaker and len(t.frames)]
+        if not views:
+            continue
+        keep = np.flatnonzero(times >= min(float(v.times[0]) for v in views) - 1e-9)
+        track, head = _fuse_speaker(speaker, views, keep, times[keep], rig, config)
+        track.xyz = track.xyz + shift
+        fused.append(track)
+        heads.append(head)
+    per_camera = {name: [project(t, h, rig.cameras[name], frame_times[name], name, tracks[name])
+                         for t, h in zip(fused, heads)] for name in tracks}
+    return FusedTracks(fused, reference, per_camera)
+
+
+def _fuse_speaker(speaker: str, views: list[_Camera], frames: np.ndarray, times: np.ndarray, rig: Rig,
+                  config: FusionConfig) -> tuple[FusedTrack, np.ndarray]:
+    """The fused track of one speaker over the reference frames `frames` at `times` (module docstring),
+    and the filtered face-box centre (F, 3) m."""
+    kf = ConstantVelocityKalman(config.kalman)
+    lo, hi = (b.numpy().astype(float) for b in rig.source_box)
+    drop = np.array([0.0, 0.0, config.mouth_drop_m])
+    n = len(times)
+    xyz, head, residual = np.full((n, 3), np.nan), np.full((n, 3), np.nan), np.full(n, np.nan)
+    used_names, states = [""] * n, ["coast"] * n
+    facing = np.zeros(2)
+    last = None
+    for k, t in enumerate(times):
+        if last is not None:
+            kf.predict(max(0.0, t - last))
+        last = t
+        candidates = []
+        for v in views:
+            obs = v.at(t, config.max_gap_s)
+            if obs is None or not np.isfinite(obs[1]).all():
+                continue
+            uv, direction, point, q, state = obs
+            if q < config.min_quality or set(state.split("+")) & set(config.drop_tags):
+                continue
+            candidates.append((v, uv, _ray(v, direction, q, config), point))
+        kept, point = _consensus(candidates, drop, config)
+        if kept:
+            audio = np.median(np.stack([p for *_, p in kept]), axis=0)
+            rows = [ray_rows(r, point if point is not None else audio - drop) for _, _, r, _ in kept]
+            rows.append((audio - drop, np.eye(3), np.eye(3) * config.sigma_audio**2))
+            if kf.x is None or (len(kept) >= 2 and point is not None
+                                and np.linalg.norm(point - kf.position) > config.kalman.restart_m):
+                _start(kf, rows)
+            else:
+                for z, H, R in rows:
+                    kf.update(z, H, R)
+            kf.confine(lo, hi)
+            facing = _facing(facing, kf, audio - drop, config)
+            used_names[k] = "+".join(v.name for v, *_ in kept)
+            states[k] = "fused" if len(kept) >= 2 else "single"
+            residual[k] = max(_pixel_distance(v.camera, kf.position, uv) for v, uv, _, _ in kept)
+        elif kf.x is not None:
+            kf.hold()  # seen by no camera (e.g. out of every view): stay where last seen
+        if kf.x is not None:
+            head[k] = kf.position
+            xyz[k] = kf.position + drop + np.array([*(config.mouth_forward_m * facing), 0.0])
+    return FusedTrack(speaker, frames, times, xyz, used_names, states, residual), head
+
+
+def _facing(facing: np.ndarray, kf: ConstantVelocityKalman, audio: np.ndarray, config: FusionConfig) -> np.ndarray:
+    """The smoothed horizontal facing vector (2,) (length <= 1: shorter where the cues disagree): the
+    direction from the head to the audio point, and the walking direction as far as the speed reaches
+    `walk_speed`, weighted `walk_weight`, averaged at rate `facing_rate` per frame."""
+    assert kf.x is not None
+    towards = audio[:2] - kf.x[:2]
+    cue = towards / max(float(np.linalg.norm(towards)), 1e-9)
+    velocity = kf.x[3:5]
+    speed = float(np.linalg.norm(velocity))
+    if speed > 1e-6:
+        cue = cue + config.walk_weight * min(speed / config.walk_speed, 1.0) * velocity / speed
+    cue = cue / max(float(np.linalg.norm(cue)), 1e-9)
+    return (1 - config.facing_rate) * facing + config.facing_rate * cue
+
+
+def _consensus(candidates: list, drop: np.ndarray, config: FusionConfig) -> tuple[list, np.ndarray | None]:
+    """The candidates (camera, uv, ray, 3D point) that agree, and their triangulated face point: while
+    two or more remain, the one whose image position is farthest from the point's projection is
+    dropped if that distance exceeds `gate_px`."""
+    kept = list(candidates)
+    while kept:
+        audio = np.median(np.stack([p for *_, p in kept]), axis=0) - drop
+        solved = triangulate([r for _, _, r, _ in kept], audio, config.sigma_audio)
+        if solved is None:
+            return kept, None
+        point = solved[0]
+        if len(kept) < 2:
+            return kept, point
+        distances = [_pixel_distance(v.camera, point, uv) for v, uv, _, _ in kept]
+        worst = int(np.argmax(distances))
+        if distances[worst] <= config.gate_px:
+            return kept, point
+        kept.pop(worst)
+    return kept, None
+
+
+def _start(kf: ConstantVelocityKalman, rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """Start the filter at the least-squares point of the measurement rows, with its covariance."""
+    info = sum(H.T @ np.linalg.inv(R) @ H for _, H, R in rows)
+    rhs = sum(H.T @ np.linalg.inv(R) @ z for z, H, R in rows)
+    covariance = np.linalg.inv(info)
+    kf.start(covariance @ rhs, covariance)
+
+
+def _ray(view: _Camera, direction: np.ndarray, quality: float, config: FusionConfig) -> Ray:
+    """The camera's ray with the pixel error its quality predicts."""
+    sigma = config.sigma_px
+    if config.quality_weights:
+        sigma = math.hypot(sigma, float(predicted_error_px(quality)))
+    return Ray(view.camera.center.numpy(), direction, sigma, float(view.camera.K[1, 1]))
+
+
+def _pixel_distance(camera: Camera, point: np.ndarray, uv: np.ndarray) -> float:
+    """Image distance (px) between the projection of the world `point` (3,) and uv (2,); inf where it does
+    not project."""
+    p = camera.project(point)
+    d = float(np.hypot(*(p - uv)))
+    return d if math.isfinite(d) else math.inf
+
+
+def project(fused: FusedTrack, head: np.ndarray, camera: Camera, frame_times: np.ndarray, name: str,
+            tracks: Sequence[Track]) -> Track:
+    """The fused track as seen by `camera` (named `name`) at its `frame_times`, from the fused track's
+    first time on: the face-box centre `head` (F, 3) m projected (uv px; NaN behind the camera) and the
+    fused source xyz m, both interpolated in time; quality from the camera's own track of that speaker
+    in `tracks` (NaN where it has none); state "fused" where the camera was used on the nearest fused
+    frame, "not-used" where others were, "coast" where none was."""
+    times = np.asarray(frame_times, dtype=float)
+    ok = np.isfinite(fused.xyz).all(1)
+    if not ok.any():
+        return Track(fused.speaker, np.zeros(0, int), np.zeros(0), np.zeros((0, 2)))
+    t_ok = fused.times[ok]
+    frames = np.flatnonzero((times >= t_ok[0] - 1e-9) & (times <= t_ok[-1] + 1e-9))
+    at = times[frames]
+
+    def interpolate(x: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(at, t_ok, x[ok, a]) for a in range(3)], axis=1)
+    xyz, uv = interpolate(fused.xyz), camera.project(interpolate(head))
+    own = next((t for t in tracks if t.speaker == fused.speaker), None)
+    quality = np.full(len(frames), np.nan)
+    if own is not None:
+        index = {int(f): i for i, f in enumerate(own.frames)}
+        quality = np.array([own.quality[index[int(f)]] if int(f) in index else np.nan for f in frames])
+    nearest = np.clip(np.searchsorted(fused.times, at - 1e-9), 0, len(fused.times) - 1)
+    state = []
+    for j in nearest:
+        used = fused.cameras[j].split("+") if fused.cameras[j] else []
+        state.append("coast" if not used else "fused" if name in used else "not-used")
+    return Track(fused.speaker, frames, at, uv, xyz, quality, state)
+
+
+def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | None = None,
+                  init_boxes: Mapping[str, Mapping[str, Any]] | None = None, config: TrackerConfig | None = None,
+                  fusion: FusionConfig | None = None, progress: bool = True) -> MultiCameraResult:
+    """Track every speaker of `sequence` on each of `cameras` (default: all; the first is the reference
+    of the fused frames) with `track_sequence`, and fuse them (`fuse`).
+
+    init_boxes: {camera: {speaker: (x, y, w, h)}} on frame 0 of that camera, or None (each person's first
+    ground-truth face box on each camera)."""
+    names = list(cameras or sequence.cameras)
+    missing = [c for c in names if c not in sequence.cameras]
+    if missing or not names:
+        raise ValueError(f"cameras: {sequence.name} has {', '.join(sequence.cameras)}, not {', '.join(missing)}")
+    config = config or TrackerConfig()
+    single = {c: track_sequence(model, sequence, c, (init_boxes or {}).get(c), config=config, progress=progress)
+              for c in names}
+    times = {c: sequence.frame_times(c) for c in names}
+    return MultiCameraResult(fuse(single, sequence.rig, times, fusion, config.z_offset_m), single)
+
+
+FUSED_COLUMNS = ["frame", "time", "speaker", "x", "y", "z", "cameras", "state", "residual_px"]
+FUSED_FIELDS = [
+    ("frame", "integer", "", "0-based index of the reference camera's video frames"),
+    ("time", "number", "s", CLOCK),
+    ("speaker", "string", "", "the tracked person (person<p>)"),
+    ("x", "number", "m", "x of the fused source (mouth), " + WORLD),
+    ("y", "number", "m", "y of the fused source (mouth), " + WORLD),
+    ("z", "number", "m", "z of the fused source (mouth), " + WORLD),
+    ("cameras", "string", "", "the cameras used on this frame, joined by '+'; empty for none"),
+    ("state", "string", "", "fused (two or more cameras), single (one), coast (none: the filter's prediction)"),
+    ("residual_px", "number", "px", "largest image distance between a used camera's estimate and the projection "
+                                    "of the fused face-box centre"),
+]
+"""Columns of tracks3d.csv: (name, Table Schema type, unit, description)."""
+
+
+def write_fused_csv(result: FusedTracks, path: str | Path) -> Path:
+    """tracks3d.csv (`FUSED_COLUMNS`, one row per reference frame and speaker, empty cells where a value
+    does not exist) and its Table Schema tracks3d.schema.json beside it."""
+    path = Path(path)
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(FUSED_COLUMNS)
+        for t in result.tracks:
+            for i in range(len(t.frames)):
+                w.writerow([int(t.frames[i]), f"{t.times[i]:.4f}", t.speaker, *map(_cell, t.xyz[i]), t.cameras[i],
+                            t.state[i], _cell(t.residual_px[i])])
+    schema = {"description": f"{path.name}: the fused 3D track of each speaker, one row per frame of the reference "
+                             f"camera {result.reference}",
+              "fields": [{"name": n, "type": ty, **({"unit": u} if u else {}), "description": d}
+                         for n, ty, u, d in FUSED_FIELDS],
+              "missingValues": [""], "primaryKey": ["frame", "speaker"]}
+    write_text(path.with_name(path.stem + ".schema.json"), to_json(schema, indent=1) + "\n")
+    return path
+
+
+def write_fused_json(result: FusedTracks, path: str | Path, **meta: object) -> Path:
+    """tracks3d.json: {"units", "meta" (with the reference camera), "tracks": [{speaker, frames, times, xyz,
+    cameras, state, residual_px, uv: {camera: {frames, uv}}}]}, the per-camera uv being the fused point's
+    projection at that camera's own frames; strict JSON (null where a value does not exist)."""
+    units = {"frames": "0-based index of the reference camera's video frames", "times": CLOCK,
+             "xyz": "the fused source (mouth), " + WORLD, "cameras": "cameras used per frame, joined by '+'",
+             "state": "fused / single / coast", "residual_px": "pixels",
+             "uv": "per camera: the fused face-box centre projected at that camera's frames, " + PIXELS}
+    per = {name: {t.speaker: t for t in ts} for name, ts in result.per_camera.items()}
+    doc = {"units": units, "meta": {**meta, "reference_camera": result.reference}, "tracks": [
+        {"speaker": t.speaker, "frames": t.frames, "times": t.times, "xyz": t.xyz, "cameras": t.cameras,
+         "state": t.state, "residual_px": t.residual_px,
+         "uv": {name: {"frames": ts[t.speaker].frames, "uv": ts[t.speaker].uv} for name, ts in per.items()
+                if t.speaker in ts}} for t in result.tracks]}
+    return write_text(path, to_json(doc) + "\n")
+
+
+def _cell(v: float) -> str:
+    return "" if not math.isfinite(v) else f"{v:.6g}"
+
+
+__all__ = ["FUSED_KALMAN", "FusedTrack", "FusedTracks", "FusionConfig", "MultiCameraResult", "Ray", "fuse",
+           "predicted_error_px", "project", "ray_rows", "track_cameras", "triangulate", "write_fused_csv",
+           "write_fused_json"]

@@ -1,0 +1,205 @@
+"""Several cameras fused into one 3D track (`stnet.multicam`), `stnet track --cameras` and `stnet eval --fuse`.
+
+Triangulation: noise-free projections of random points into the real AV16.3 cameras must give the point
+back; a camera with a huge error must not pull it. Fusion: tracks made by projecting a known 3D path into
+the three cameras (pixel noise, an audio point with noise), with one camera drifting and one losing the
+face for a while; the fused track must follow the path, leave those cameras out while they are wrong,
+and its projection into each camera must be where the path projects.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from stnet.commands import main
+from stnet.model.losses import qam_label
+from stnet.multicam import FusionConfig, Ray, fuse, predicted_error_px, triangulate, write_fused_csv, write_fused_json
+from stnet.strict_json import loads_strict
+from stnet.tracks import Track
+
+FPS = 25.0
+
+
+def _rays(rig, point: np.ndarray, sigma: float = 1.0) -> list[Ray]:
+    """The exact rays through `point` of the cameras that see it."""
+    rays = []
+    for camera in rig.cameras.values():
+        if not camera.is_visible(point):
+            continue
+        uv = camera.project(point)
+        centre = camera.center.numpy()
+        rays.append(Ray(centre, camera.backproject(uv, np.float64(1.0)) - centre, sigma, float(camera.K[1, 1])))
+    return rays
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(0.5, 1.7), st.floats(-2.0, 0.5), st.floats(0.6, 1.4))
+def test_triangulation_of_exact_rays_is_the_point(rig, x, y, z):
+    point = np.array([x, y, z])
+    rays = _rays(rig, point)
+    assume(len(rays) >= 2)
+    for subset in (rays, rays[:2], rays[-2:]):
+        found, covariance = triangulate(subset)
+        assert np.linalg.norm(found - point) < 1e-6
+        assert np.all(np.linalg.eigvalsh(covariance) > 0)
+
+
+def test_a_camera_with_a_large_error_does_not_pull_the_point(rig):
+    point = np.array([1.3, -0.5, 0.9])
+    rays = _rays(rig, point)
+    bad = rays[2]._replace(direction=rays[2].direction + np.array([0.05, 0.0, 0.0]), sigma_px=1e4)
+    found, _ = triangulate([*rays[:2], bad])
+    assert np.linalg.norm(found - point) < 1e-3
+    assert triangulate(rays[:1]) is None  # one ray and no audio fix no point
+    found, covariance = triangulate(rays[:1], audio=point + np.array([0.0, 0.0, 0.05]), sigma_audio=0.1)
+    assert np.linalg.norm(found - point) < 0.06 and covariance.shape == (3, 3)
+
+
+@given(st.floats(0.01, 0.999))
+def test_predicted_error_inverts_the_qam_label(q):
+    import torch
+
+    error = float(predicted_error_px(q))
+    label = float(qam_label(torch.tensor([[error, 0.0]]), torch.zeros(1, 2))[0])
+    assert label == pytest.approx(q, rel=1e-6, abs=1e-9)
+    assert predicted_error_px(1.0) == 0.0 and math.isinf(predicted_error_px(0.0))
+
+
+def _path(t: np.ndarray) -> np.ndarray:
+    """Face-box centre (head) of a talker walking at 0.34 m/s in front of the cameras, (T, 3) m."""
+    return np.stack([1.2 + 0.1 * t, -1.3 + 0.33 * t, np.full_like(t, 0.95)], axis=1)
+
+
+def _mouth(t: np.ndarray, config: FusionConfig) -> np.ndarray:
+    heading = np.array([0.1, 0.33, 0.0]) / np.hypot(0.1, 0.33)
+    return _path(t) + np.array([0.0, 0.0, config.mouth_drop_m]) + config.mouth_forward_m * heading
+
+
+@pytest.fixture(scope="module")
+def scene(rig):
+    """Per-camera tracks of the walking talker: cam2 drifts 60 px right on frames 20-34 (quality still
+    high), cam3 has no face on frames 5-9; cam3's frames are 13 ms later than the others'."""
+    config = FusionConfig()
+    rng = np.random.default_rng(0)
+    n = 60
+    times = {c: np.arange(n) / FPS + (0.013 if c == "cam3" else 0.0) for c in rig.cameras}
+    tracks = {}
+    for name, camera in rig.cameras.items():
+        t = times[name]
+        uv = camera.project(_path(t)) + rng.normal(0, 1.0, (n, 2))
+        state = ["track"] * n
+        if name == "cam2":
+            uv[20:35, 0] += 60
+        if name == "cam3":
+            state[5:10] = ["no-face"] * 5
+        xyz = _mouth(t, config) + rng.normal(0, 0.03, (n, 3))
+        tracks[name] = [Track("person1", np.arange(n), t, uv, xyz, np.full(n, 0.95), state)]
+    return tracks, times, fuse(tracks, rig, times, config)
+
+
+def test_fused_track_follows_the_path_and_drops_the_unreliable_cameras(scene):
+    _, times, result = scene
+    (fused,) = result.tracks
+    assert result.reference == "cam1"
+    assert np.array_equal(fused.frames, np.arange(60)) and np.allclose(fused.times, times["cam1"])
+    error = np.linalg.norm(fused.xyz - _mouth(fused.times, FusionConfig()), axis=1)
+    print("fused error, m: median", np.median(error[10:]), "max", error[10:].max())
+    assert np.median(error[10:]) < 0.02 and error[10:].max() < 0.05
+    for k in range(21, 35):  # the drifted camera is out, the other two in
+        assert fused.cameras[k] == "cam1+cam3" and fused.state[k] == "fused"
+    for k in range(6, 10):
+        assert fused.cameras[k] == "cam1+cam2"
+    assert fused.cameras[45] == "cam1+cam2+cam3"
+    assert np.nanmax(fused.residual_px[40:]) < 5
+
+
+def test_projection_into_each_camera_is_the_path_at_its_own_frames(rig, scene):
+    _, times, result = scene
+    for name, camera in rig.cameras.items():
+        (track,) = result.per_camera[name]
+        inside = track.times <= times["cam1"][-1]
+        assert np.allclose(track.times, times[name][track.frames])
+        distance = np.linalg.norm(track.uv - camera.project(_path(track.times)), axis=1)[inside][10:]
+        assert np.median(distance) < 2.0
+        assert set(track.state) <= {"fused", "not-used", "coast"}
+    assert result.per_camera["cam2"][0].state[25] == "not-used"
+
+
+def test_a_speaker_seen_by_no_camera_is_held(rig):
+    n = 30
+    t = np.arange(n) / FPS
+    tracks = {}
+    for name, camera in rig.cameras.items():
+        state = ["track"] * 10 + ["clamped"] * 20  # left every view after frame 9
+        xyz = _mouth(t, FusionConfig())
+        tracks[name] = [Track("p", np.arange(n), t, camera.project(_path(t)), xyz, np.full(n, 0.9), state)]
+    (fused,) = fuse(tracks, rig, {c: t for c in rig.cameras}).tracks
+    assert fused.state[:10] == ["fused"] * 10 and fused.state[10:] == ["coast"] * 20
+    assert np.allclose(fused.xyz[12:], fused.xyz[12], atol=1e-9)  # held where it was, not coasting away
+
+
+def test_files_are_strict_and_complete(tmp_path, scene):
+    _, _, result = scene
+    path = write_fused_csv(result, tmp_path / "tracks3d.csv")
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 60 and rows[0].keys() == {"frame", "time", "speaker", "x", "y", "z", "cameras", "state",
+                                                   "residual_px"}
+    assert float(rows[30]["x"]) == pytest.approx(result.tracks[0].xyz[30, 0], abs=1e-5)
+    schema = json.loads((tmp_path / "tracks3d.schema.json").read_text())
+    assert [f["name"] for f in schema["fields"]] == list(rows[0])
+    doc = loads_strict(write_fused_json(result, tmp_path / "tracks3d.json", sequence="s").read_text())
+    assert doc["meta"] == {"sequence": "s", "reference_camera": "cam1"} and "xyz" in doc["units"]
+    assert sorted(doc["tracks"][0]["uv"]) == ["cam1", "cam2", "cam3"]
+
+
+def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
+    tracks, times, _ = scene
+    with pytest.raises(KeyError, match="cam9"):
+        fuse({"cam9": tracks["cam1"]}, rig, {"cam9": times["cam1"]})
+    with pytest.raises(ValueError, match=r"FusionConfig\.gate_px"):
+        FusionConfig(gate_px=0.0)
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    from stnet.sim import simulate
+
+    root = tmp_path_factory.mktemp("multicam")
+    return simulate("sot-sit", 5, root, 0.8, cameras=["cam1", "cam2"], workers=1, progress=False)
+
+
+def test_track_command_with_cameras_writes_the_fused_files(tmp_path, simulated, capsys):
+    out = tmp_path / "out"
+    assert main(["track", str(simulated), "--cameras", "cam2,cam1", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["reference_camera"] == "cam2" and summary["speakers"] == ["person1"]
+    for name in ("tracks3d.csv", "tracks3d.schema.json", "tracks3d.json", "trajectories3d.png"):
+        assert (out / name).stat().st_size > 0, name
+    for cam in ("cam1", "cam2"):
+        for name in ("tracks.csv", "tracks.json", "trajectories.png", "tracker.csv"):
+            assert (out / cam / name).stat().st_size > 0, (cam, name)
+    doc = loads_strict((out / "tracks3d.json").read_text())
+    assert len(doc["tracks"][0]["frames"]) == summary["frames"] > 0
+    assert main(["track", str(simulated), "--cameras", "cam1,cam7", "--out", str(tmp_path / "bad")]) == 2
+    assert "cam7" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+def test_eval_fuse_adds_fused_rows_and_axis_errors(tmp_path, simulated, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval", str(simulated), "--methods", "stnet", "--fuse", "--out", str(out), "--json"]) == 0
+    doc = loads_strict((out / "results.json").read_text())
+    methods = [(r["method"], r["camera"]) for r in doc["rows"]]
+    assert methods == [("stnet", "cam1"), ("stnet", "cam2"), ("stnet-fused", "cam1"), ("stnet-fused", "cam2")]
+    for r in doc["rows"]:
+        assert r["mae_3d_m"] is not None and all(r[f"mae_{a}_m"] is not None for a in "xyz")
+        assert max(r["mae_x_m"], r["mae_y_m"], r["mae_z_m"]) <= r["mae_3d_m"] + 1e-9
+    assert "mae_x_m" in doc["units"] and "stnet-fused" in doc["methods"]
+    assert "### 3D error per axis (m)" in (out / "results.md").read_text()
