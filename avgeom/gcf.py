@@ -28,6 +28,8 @@ from .tdoa import SPEED_OF_SOUND, LagTable, tdoa
 
 _CHUNK = 4096
 """Points per block in `gcf_fractional`, bounding its (frames, points, pairs, taps) temporaries."""
+_SAMPLE = 1 << 20
+"""Lag-table entries sampled per point axis to choose the axis of the change encoding."""
 
 
 class GCFOperator:
@@ -43,8 +45,9 @@ class GCFOperator:
         False for points whose value is set to 0 (the reference's room mask).
     encoding : {"auto", "rows", "diff"}
         "rows": one sparse row of P look-ups per point. "diff": the first point of each line along the
-        point axis with the fewest lag changes reads all P lags, the others only the changes, then a
-        cumulative sum (rows when no axis has two points). "auto" picks the one with fewer look-ups.
+        point axis with the fewest lag changes (counted on evenly spaced lines, at most 2^20 entries per
+        axis) reads all P lags, the others only the changes, then a cumulative sum (rows when no axis has
+        two points). "auto" picks the one with fewer look-ups.
 
     Calling it on GCC frames (T, P, width) gives the GCF (T, ...) in the GCC's dtype, equal to the plain
     sum to float64 rounding.
@@ -57,14 +60,15 @@ class GCFOperator:
         self.mask = None if mask is None else _checked_mask(mask, self.shape)
         if encoding not in ("auto", "rows", "diff"):
             raise ValueError(f"encoding: expected 'auto', 'rows' or 'diff', got {encoding!r}")
-        self.axis = None if encoding == "rows" else _diff_axis(idx, self.mask, force=encoding == "diff")
-        if self.axis is None:
+        diff = None if encoding == "rows" else _diff_axis(idx, self.mask, force=encoding == "diff")
+        self.axis = None if diff is None else diff[0]
+        if diff is None:
             flat = idx.reshape(-1, self.pairs).to(torch.int32) + torch.arange(
                 self.pairs, device=idx.device, dtype=torch.int32) * width
             keep = None if self.mask is None else self.mask.reshape(-1)
             self.matrix = _rows_matrix(flat, self.pairs * width, keep)
         else:
-            self.matrix = _diff_matrix(idx, self.axis, width)
+            self.matrix = _diff_matrix(idx, *diff, width)
         self._moved: dict[str, tuple[torch.Tensor, torch.Tensor | None]] = {}
 
     @property
@@ -94,11 +98,13 @@ class GCFOperator:
         if g.ndim != 3 or g.shape[1:] != (self.pairs, self.width):
             raise ValueError(f"gcc: expected shape (T, {self.pairs}, {self.width}), got {tuple(g.shape)}")
         matrix, mask = self._tables_on(g.device)
-        out = matrix @ gcc_columns(g)  # (Q, T)
+        out = matrix @ gcc_columns(g)  # (Q, T); with the change encoding (lines + Q, T), see `_diff_matrix`
         if self.axis is not None:
-            n = len(self.shape)
-            lines = out.reshape(*_moved(self.shape, self.axis), -1).cumsum(n - 1)
-            out = lines.movedim(n - 1, self.axis)
+            n, along = len(self.shape), self.shape[self.axis]
+            n_lines = math.prod(self.shape) // along
+            lines = out[n_lines:].reshape(n_lines, along, -1)
+            lines[:, 0] += out[:n_lines]  # the first point of a line reads all its lags, the others their changes
+            out = lines.cumsum(1).reshape(*_moved(self.shape, self.axis), -1).movedim(n - 1, self.axis)
         out = out.reshape(*self.shape, -1).movedim(-1, 0) / self.pairs
         if mask is not None:
             out = out * mask
@@ -260,8 +266,8 @@ def _checked_index(lag_index: Any, width: int) -> torch.Tensor:
     idx = torch.as_tensor(lag_index)
     if idx.dtype.is_floating_point or idx.is_complex() or idx.dtype == torch.bool or idx.ndim == 0:
         raise ValueError(f"lag_index: expected integer GCC lag indices (..., P), got {idx.dtype} {tuple(idx.shape)}")
-    if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= width):
-        lo, hi = int(idx.min()), int(idx.max())
+    lo, hi = (int(v) for v in torch.aminmax(idx)) if idx.numel() else (0, 0)
+    if lo < 0 or hi >= width:
         raise ValueError(f"lag_index: values in [{lo}, {hi}] outside the GCC's {width} lags [0, {width - 1}]")
     if width * max(1, idx.shape[-1]) >= 2**31:
         raise ValueError(f"lag_index: {idx.shape[-1]} pairs of {width} lags do not fit one look-up matrix")
@@ -275,18 +281,46 @@ def _checked_mask(mask: Any, shape: tuple[int, ...]) -> torch.Tensor:
     return m
 
 
-def _diff_axis(idx: torch.Tensor, mask: torch.Tensor | None, force: bool) -> int | None:
-    """The point axis along which the fewest lags change between neighbours, if encoding the changes
-    along it takes fewer look-ups than one row per (unmasked) point, or if `force`; None otherwise or when
-    no axis has two points."""
+def _diff_axis(idx: torch.Tensor, mask: torch.Tensor | None, force: bool) -> tuple[int, torch.Tensor] | None:
+    """The point axis along which the fewest lags change between neighbours (counted on `_line_sample`),
+    with the positions of its changes (`_changes`), if encoding them takes fewer look-ups than one row per
+    (unmasked) point, or if `force`; None otherwise or when no axis has two points."""
     shape, n_pairs = idx.shape[:-1], idx.shape[-1]
-    candidates = [(n_pairs * math.prod(shape) // shape[a] + 2 * int(torch.count_nonzero(idx.diff(dim=a))), a)
-                  for a in range(len(shape)) if shape[a] > 1]
-    if not candidates:
+    estimates = []
+    for a in range(len(shape)):
+        if shape[a] > 1:
+            sample = _line_sample(idx, a)
+            changes = int(torch.count_nonzero(sample.narrow(a, 1, shape[a] - 1) != sample.narrow(a, 0, shape[a] - 1)))
+            lines, sampled = math.prod(shape) // shape[a], sample[..., 0].numel() // shape[a]
+            estimates.append((lines * (n_pairs + 2 * changes / sampled), a))
+    if not estimates:
         return None
-    nnz, axis = min(candidates)
+    axis = min(estimates)[1]
+    at = _changes(idx, axis)
+    nnz = n_pairs * math.prod(shape) // shape[axis] + 2 * at.numel()
     rows_nnz = n_pairs * (math.prod(shape) if mask is None else int(mask.sum()))
-    return axis if force or nnz < rows_nnz else None
+    return (axis, at) if force or nnz < rows_nnz else None
+
+
+def _line_sample(idx: torch.Tensor, axis: int) -> torch.Tensor:
+    """Whole lines along `axis` of the lag table (..., P), every s-th along the other point axes, with the
+    smallest s that keeps the sample to `_SAMPLE` entries (the whole table when it is that small)."""
+    shape = idx.shape[:-1]
+    others, line = [n for b, n in enumerate(shape) if b != axis], shape[axis] * idx.shape[-1]
+    step = 1
+    while step < max(others, default=1) and math.prod(-(-n // step) for n in others) * line > _SAMPLE:
+        step += 1
+    return idx[tuple(slice(None) if b == axis else slice(None, None, step) for b in range(len(shape)))]
+
+
+def _changes(idx: torch.Tensor, axis: int) -> torch.Tensor:
+    """Flat positions (N,) int64, ascending, of the lags (..., P) that differ from the previous point's along
+    `axis`, in the table's layout with `axis` moved to -2."""
+    moved = idx.movedim(axis, -2)
+    changed = torch.empty(moved.shape, dtype=torch.bool, device=idx.device)
+    changed[..., 0, :] = False
+    torch.ne(moved[..., 1:, :], moved[..., :-1, :], out=changed[..., 1:, :])
+    return changed.reshape(-1).nonzero()[:, 0]
 
 
 def _moved(shape: tuple[int, ...], axis: int) -> tuple[int, ...]:
@@ -307,55 +341,35 @@ def _rows_matrix(flat: torch.Tensor, n_cols: int, keep: torch.Tensor | None) -> 
                 n_cols)
 
 
-def _diff_matrix(idx: torch.Tensor, axis: int, width: int) -> torch.Tensor:
-    """CSR matrix of lag changes along `axis`: rows in the order of the point shape with `axis` moved last;
-    the first point of each line has +1 at all its P lags, the others +1 at new and -1 at old lags.
+def _diff_matrix(idx: torch.Tensor, axis: int, at: torch.Tensor, width: int) -> torch.Tensor:
+    """CSR matrix (lines + Q, P width) of the lag table `idx` (..., P) encoded by the positions `at` of its
+    changes along `axis` (`_changes`). Its first `lines` rows hold the P lags (+1) of the first point of
+    each line; then one row per point, in the order of the point shape with `axis` moved last, holds +1 at
+    the new and -1 at the old lag of each pair that changed there (nothing for the first point of a line).
 
-    Built without temporaries of the size of the whole table in int64: the rows' entry counts give the
-    CSR row offsets, and each entry is written at its place (row, pair, lower column first), CSR's
-    sorted order."""
-    n_pairs = idx.shape[-1]
-    f = idx.movedim(axis, -2)
-    n = f.shape[-2]
-    f = f.reshape(-1, n, n_pairs)  # (lines, n, P)
-    lines = f.shape[0]
-    device = f.device
-    changed = f[:, 1:] != f[:, :-1]  # (lines, n - 1, P)
-    per_row = torch.empty(lines, n, dtype=torch.int64, device=device)
-    per_row[:, 0] = n_pairs
-    per_row[:, 1:] = 2 * torch.count_nonzero(changed, dim=-1)
-    crow = torch.cat([per_row.new_zeros(1), per_row.reshape(-1).cumsum(0)])
-    nnz = int(crow[-1])
-    col_dtype = torch.int32 if max(n_pairs * width, nnz) < 2**31 else torch.int64
-    col = torch.empty(nnz, dtype=col_dtype, device=device)
-    val = torch.empty(nnz, dtype=torch.float64, device=device)
-    pair_offset = torch.arange(n_pairs, device=device, dtype=col_dtype) * width
-    first = crow[:-1].reshape(lines, n)[:, 0, None] + torch.arange(n_pairs, device=device)  # (lines, P)
-    col[first] = f[:, 0].to(col_dtype) + pair_offset
-    val[first] = 1.0
-    # the changes in row-major order (line, point k >= 1, pair p), as positions q in `changed`
-    q = changed.reshape(-1).nonzero()[:, 0]
-    del changed
-    change_row = q // n_pairs  # line (n - 1) + k - 1
-    p = (q - change_row * n_pairs).to(col_dtype)
-    line = change_row // (n - 1)
-    new_at = q + (line + 1) * n_pairs  # position of (line, k, p) in the table f
-    del q
-    changes_before = torch.cat([per_row.new_zeros(1), (per_row[:, 1:] // 2).reshape(-1).cumsum(0)])
-    rank = torch.arange(new_at.numel(), device=device) - changes_before[change_row]
-    at = crow[change_row + line + 1] + 2 * rank  # CSR row line n + k
-    del rank, line, change_row
-    table = f.reshape(-1)
-    new = table[new_at].to(col_dtype) + pair_offset[p]
-    old = table[new_at - n_pairs].to(col_dtype) + pair_offset[p]
-    del new_at, p
-    new_is_lower = new < old
-    col[at] = torch.minimum(new, old)
-    col[at + 1] = torch.maximum(new, old)
-    sign = torch.where(new_is_lower, 1.0, -1.0).to(torch.float64)  # of the lower column's entry
-    val[at] = sign
-    val[at + 1] = -sign
-    return _csr(crow, col, val, lines * n, n_pairs * width)
+    Sort-free: the changes are already in CSR order (row, then pair; per pair the lower column first) and
+    each row's offset is twice the number of changes before it (`searchsorted`)."""
+    n_pairs, n = idx.shape[-1], idx.shape[axis]
+    device = idx.device
+    table = idx.movedim(axis, -2).reshape(-1, n, n_pairs)  # a copy unless `axis` is already the last point axis
+    lines = table.shape[0]
+    n_first, flat = lines * n_pairs, table.reshape(-1)
+    pair_offset = torch.arange(n_pairs, device=device, dtype=torch.int32) * width
+    col = torch.empty(n_first + 2 * at.numel(), dtype=torch.int32, device=device)
+    torch.add(table[:, 0], pair_offset, out=col[:n_first].view(lines, n_pairs))
+    new, old = flat.index_select(0, at), flat.index_select(0, at - n_pairs)
+    offset = torch.remainder(at, n_pairs).to(torch.int32).mul_(width)
+    pairs_col = col[n_first:].view(-1, 2)
+    torch.add(torch.minimum(new, old), offset, out=pairs_col[:, 0])
+    torch.add(torch.maximum(new, old), offset, out=pairs_col[:, 1])
+    val = torch.ones(col.numel(), dtype=torch.float64, device=device)
+    signs = val[n_first:].view(-1, 2)
+    signs[:, 0].masked_fill_(new > old, -1.0)  # of the lower column's entry: +1 when it is the new lag
+    torch.neg(signs[:, 0], out=signs[:, 1])
+    del table, flat, new, old, offset
+    row_start = torch.arange(lines * n + 1, device=device) * n_pairs
+    crow = torch.cat([torch.arange(lines, device=device) * n_pairs, n_first + 2 * torch.searchsorted(at, row_start)])
+    return _csr(crow, col, val, lines + lines * n, n_pairs * width)
 
 
 def _csr(crow: torch.Tensor, col: torch.Tensor, val: torch.Tensor, n_rows: int, n_cols: int) -> torch.Tensor:

@@ -24,8 +24,8 @@ from .mics import checked_pairs
 SPEED_OF_SOUND = 340.0
 """Speed of sound in m/s, the paper's value; every function takes `c` as a parameter."""
 
-_CHUNK = 1 << 15
-"""Points per block when building a lag table, to bound the (points, pairs) float64 temporaries."""
+_CHUNK = 1 << 16
+"""Points per block when building a lag table: its (points, pairs) float64 buffer is 63 MB for 120 pairs."""
 
 
 @overload
@@ -71,15 +71,21 @@ def path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tens
     the TDOA in seconds, fs / c the delay in samples.
     """
     d = torch.cdist(points.reshape(-1, 3), mics, compute_mode="donot_use_mm_for_euclid_dist") * scale
-    incidence = torch.zeros(mics.shape[0], pairs.shape[0], dtype=d.dtype, device=d.device)
-    column = torch.arange(pairs.shape[0], device=d.device)
-    pairs = pairs.to(d.device)
-    incidence[pairs[:, 0], column] += 1
-    incidence[pairs[:, 1], column] -= 1
-    out = d @ incidence
+    out = d @ _incidence(mics.shape[0], pairs, d)
     if offset is not None:
         out += offset.to(d.dtype)
     return out.reshape(*points.shape[:-1], pairs.shape[0])
+
+
+def _incidence(n_mics: int, pairs: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """(M, P) matrix with +1 at (i, p) and -1 at (j, p) for pair p = (i, j), in the dtype and on the device
+    of `like`."""
+    incidence = torch.zeros(n_mics, pairs.shape[0], dtype=like.dtype, device=like.device)
+    column = torch.arange(pairs.shape[0], device=like.device)
+    pairs = pairs.to(like.device)
+    incidence[pairs[:, 0], column] += 1
+    incidence[pairs[:, 1], column] -= 1
+    return incidence
 
 
 def max_lag_samples(mic_positions: Any, fs: float, pairs: Any = None, c: float = SPEED_OF_SOUND) -> int:
@@ -157,15 +163,21 @@ def lag_table(
 
 def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
                              offset: torch.Tensor | None = None, dtype: torch.dtype = torch.int64) -> torch.Tensor:
-    """rint(`path_differences`) as integers (..., P) of `dtype` (the caller makes sure they fit), in blocks
-    of points to bound the temporaries."""
+    """rint(`path_differences`) as integers (..., P) of `dtype` (the caller makes sure they fit), the same
+    arithmetic in blocks of points through one reused buffer (few, large operations: with another job on
+    the cores, each parallel operation can stall, so many small blocks cost more than they save)."""
     flat = points.reshape(-1, 3)
     out = torch.empty(flat.shape[0], pairs.shape[0], dtype=dtype, device=points.device)
+    incidence = _incidence(mics.shape[0], pairs, flat)
+    buffer = torch.empty(min(_CHUNK, flat.shape[0]), pairs.shape[0], dtype=flat.dtype, device=flat.device)
     for start in range(0, flat.shape[0], _CHUNK):
-        out[start:start + _CHUNK] = path_differences(flat[start:start + _CHUNK], mics, pairs, scale, offset).round_()
+        block = flat[start:start + _CHUNK]
+        d = torch.cdist(block, mics, compute_mode="donot_use_mm_for_euclid_dist").mul_(scale)
+        value = torch.mm(d, incidence, out=buffer[:block.shape[0]])
+        if offset is not None:
+            value += offset.to(value.dtype)
+        out[start:start + block.shape[0]] = value.round_()
     return out.reshape(*points.shape[:-1], pairs.shape[0])
-
-
 
 
 def _check_mics(m: torch.Tensor) -> torch.Tensor:

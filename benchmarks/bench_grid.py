@@ -115,6 +115,8 @@ def main() -> None:
         tree = Path(tmp) / "baseline"
         subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), args.baseline],
                        check=True, capture_output=True)
+        if not (tree / "avgeom" / "calib").exists():  # installed as avgeom.calib; a plain checkout has calib/
+            (tree / "avgeom" / "calib").symlink_to(tree / "calib", target_is_directory=True)
         try:
             base = run_child(tree)
         finally:

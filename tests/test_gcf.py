@@ -83,6 +83,26 @@ def test_grid_tables_use_the_change_encoding_and_stay_exact():
     np.testing.assert_allclose(gcf(gcc, table), op(gcc), atol=1e-6)
 
 
+def test_large_tables_choose_the_axis_from_sampled_lines_and_stay_exact():
+    """Above 2^20 entries the change axis is chosen from a sample of lines: on a room lattice (1.5 M
+    entries) it is the axis with the fewest changes counted over the whole table, and the GCF equals a
+    plain gather; a single long line (no other axis to sample) is encoded too."""
+    m = av163_mics()
+    x, y, z = np.meshgrid(np.linspace(-0.8, 0.8, 20), np.linspace(-2.0, 2.0, 40), np.linspace(0.2, 0.95, 16),
+                          indexing="ij")
+    index = torch.as_tensor(lag_table(np.stack([x, y, z], axis=-1), m, 16000).index)
+    changes = [int(torch.count_nonzero(index.diff(dim=a))) for a in range(3)]
+    looked_up = [120 * index[..., 0].numel() // index.shape[a] + 2 * changes[a] for a in range(3)]
+    gcc = torch.from_numpy(np.random.default_rng(2).standard_normal((2, 120, 97)))
+    plain = gcc[:, torch.arange(120), index].sum(-1) / 120
+    op = GCFOperator(index, 97)
+    assert op.axis == int(np.argmin(looked_up)) and op.nnz == min(looked_up)
+    torch.testing.assert_close(op(gcc), plain, rtol=0, atol=1e-12)
+    line = index.reshape(-1, 120)[:9000]  # 1.08 M entries along one axis
+    torch.testing.assert_close(GCFOperator(line, 97, encoding="diff")(gcc), plain.reshape(2, -1)[:, :9000],
+                               rtol=0, atol=1e-12)
+
+
 def test_lag_index_and_gcc_checks():
     gcc = np.zeros((2, 3, 5))
     with pytest.raises(ValueError, match=r"lag_index: values in \[5, 5\] outside the GCC.s 5 lags \[0, 4\]"):
