@@ -242,6 +242,12 @@ def plot_trajectories3d(tracks: Sequence[Any], rig: Any, path: str | Path,
     top.scatter(*mics[:, :2].T, s=8, c="k", label="microphones")
     for name, camera in rig.cameras.items():
         top.scatter(*camera.center.numpy()[:2], marker="^", s=70, label=name)
+    shown = [tr.xyz[:, :2] for tr in tracks] + [g[:, :2] for _, g in (truth or {}).values()]
+    shown += [np.stack([c.center.numpy()[:2] for c in rig.cameras.values()]), mics[:, :2]]
+    xy = np.concatenate(shown)
+    xy = xy[np.isfinite(xy).all(1)]
+    top.set_xlim(xy[:, 0].min() - 0.5, xy[:, 0].max() + 0.5)  # the region with something in it, not the room
+    top.set_ylim(xy[:, 1].min() - 0.5, xy[:, 1].max() + 0.5)
     top.set_aspect("equal")
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m)")

@@ -173,7 +173,7 @@ def simulated(tmp_path_factory):
     from stnet.sim import simulate
 
     root = tmp_path_factory.mktemp("multicam")
-    return simulate("sot-sit", 5, root, 0.8, cameras=["cam1", "cam2"], workers=1, progress=False)
+    return simulate("sot-sit", 5, root, 0.4, cameras=["cam1", "cam2"], workers=1, progress=False)
 
 
 def test_track_command_with_cameras_writes_the_fused_files(tmp_path, simulated, capsys):
