@@ -3,10 +3,14 @@
 Per video frame at time t (seconds, audio clock) and per speaker:
 
 1. cut the search crop (crop_size px, mean-colour padding) centred on the last position;
-2. run the visual branch: the observation O_t = (o_t, b_lmax), or None when max F^v < theta_v;
+2. the visual observation O_t: STNet's own visual branch, (o_t, b_lmax) or None when max F^v < theta_v, or
+   an external observer's face box (`stnet.observers`, e.g. OpenCV's CSRT; the crop is then centred on it);
 3. vgGCF of the m1 audio frames ending at or before t, guided by the face box (o_t, b_lmax x b_lmax), or
    by the search box itself without a face (the paper's stGCF fallback);
-4. fuse: position (crop px; image position = crop origin + position) and quality q; the 3D position
+4. fuse: position (crop px; image position = crop origin + position) and quality q; with an external
+   observer, its box centre is reported where STNet's own visual peak (the speaker's appearance)
+   confirms it; where the peak is elsewhere the fused position is reported and the observer restarted at
+   the peak; without a visual peak (dark, occluded) the fused position is reported; the 3D position
    comes from the audio along the camera ray through it, smoothed by a 3D Kalman filter (`depth="ray"`,
    `stnet.depth.DepthTrack`), or is the image position back-projected at D_kmax, the depth of the vgGCF
    peak (`depth="dkmax"`, the paper); plus ``z_offset_m``;
@@ -36,8 +40,9 @@ from .crops import ImageBox, search_crop, template
 from .data import AudioSource, Sequence, default_depths
 from .depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
 from .kalman import TRAINED, KalmanNoise
-from .model import STNet
+from .model import PAPER_THRESHOLDS, STNet
 from .model.stnet import TemplateFeatures
+from .observers import OBSERVERS, VisualObserver, make_observer
 from .tracks import Track
 
 
@@ -60,10 +65,14 @@ class TrackerConfig:
     plane of the highest vgGCF peak, the paper). mouth_offset_m: for "ray", the sound source's world z
     relative to the tracked face-box centre (tuned on the training split). kalman: the filter's noise
     levels (`stnet.kalman.TRAINED`).
+    observer: where O_t comes from (`stnet.observers`): "stnet" (the model's visual branch) or "csrt".
+    agreement: with an external observer, its box centre is reported while STNet's own visual peak lies
+    within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
+    position is reported (see step 4 above).
     """
 
-    theta1: float = 0.98
-    theta2: float = 0.94
+    theta1: float = PAPER_THRESHOLDS.theta1
+    theta2: float = PAPER_THRESHOLDS.theta2
     update_reset: Literal["auto", "on", "off"] = "auto"
     reset_moves_output: bool = False
     m1: int = 15
@@ -76,6 +85,15 @@ class TrackerConfig:
     depth: Literal["ray", "dkmax"] = "ray"
     mouth_offset_m: float = MOUTH_OFFSET_M
     kalman: KalmanNoise = TRAINED
+    observer: str = "stnet"
+    agreement: float = 1.0
+
+    @classmethod
+    def for_model(cls, model: STNet, **changes: Any) -> TrackerConfig:
+        """The configuration with the weights' calibrated θ1, θ2 (`STNet.thresholds`; the paper's when the
+        weights have none), then `changes`."""
+        theta1, theta2 = model.thresholds or PAPER_THRESHOLDS
+        return cls(**{"theta1": theta1, "theta2": theta2, **changes})
 
     def __post_init__(self) -> None:
         if not 0 < self.theta2 < self.theta1:
@@ -89,12 +107,17 @@ class TrackerConfig:
         if self.depth not in ("ray", "dkmax"):
             raise ValueError(f"depth: expected 'ray' (audio along the camera ray) or 'dkmax' (the paper), "
                              f"got {self.depth!r}")
+        if self.observer not in OBSERVERS:
+            raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {self.observer!r}")
+        if not self.agreement > 0:
+            raise ValueError(f"agreement: expected a factor > 0 of the observed box side, got {self.agreement}")
 
 
 class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
-    "update" or "reset"; "track" when there is nothing to report."""
+    "update" or "reset"; "restart" when an external observer was restarted at the estimate; "track" when
+    there is nothing to report."""
 
     speaker: str
     u: float
@@ -116,13 +139,21 @@ def decide(quality: float, config: TrackerConfig) -> Literal["track", "update", 
 @dataclass
 class _Speaker:
     """Per-speaker state: initial and current template features (1, C, k, k), the initial target scale
-    max(w, h) px, the next crop centre (u, v) px and, for the ray depth, the 3D track."""
+    max(w, h) px, the next crop centre (u, v) px, for the ray depth the 3D track, and the external visual
+    observer with the size (w, h) px of its last box."""
 
     initial: Tensor
     template: Tensor
     scale: float
     centre: tuple[float, float]
     track3d: DepthTrack | None = None
+    observer: VisualObserver | None = None
+    size: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def side(self) -> float:
+        """max(w, h) px of the external observer's last box."""
+        return max(self.size)
 
 
 class StreamingTracker:
@@ -130,7 +161,8 @@ class StreamingTracker:
 
     Push audio with `push_audio` (any block sizes, samples on the rig's audio clock from t = 0), then each
     video frame with `push_frame(image, t)`: its estimates use the audio frames that end at or before t.
-    `depths` (D,) metres: camera-frame depth planes of the acoustic maps. The model is put in eval mode
+    `depths` (D,) metres: camera-frame depth planes of the acoustic maps. `config` None:
+    `TrackerConfig.for_model(model)` (the weights' calibrated thresholds). The model is put in eval mode
     (BatchNorm running statistics, no dropout) and run under ``torch.inference_mode``.
     """
 
@@ -138,7 +170,7 @@ class StreamingTracker:
                  config: TrackerConfig | None = None) -> None:
         if camera_name not in rig.cameras:
             raise KeyError(f"camera_name: no camera {camera_name!r} in the rig; cameras: {', '.join(rig.cameras)}")
-        self.model, self.config = model.eval(), config or TrackerConfig()
+        self.model, self.config = model.eval(), config or TrackerConfig.for_model(model)
         self.camera, self.source_box = rig.cameras[camera_name], rig.source_box
         self.depths = torch.as_tensor(np.asarray(depths, dtype=np.float64))
         setup = AcousticSetup.from_rig(rig)
@@ -152,6 +184,9 @@ class StreamingTracker:
         self.last_image: np.ndarray | None = None
         self.last_maps: dict[str, tuple[AcousticMaps, tuple[float, float, float]]] = {}
         """Of the last `push_frame`, per speaker: its vgGCF and search box (x, y, side) px."""
+        self.last_peaks: dict[str, tuple[float, tuple[float, float]]] = {}
+        """Of the last `push_frame`, per speaker: STNet's own visual peak, (max F^v, image (u, v) px), found
+        or not (`stnet.calibration` measures θv on it)."""
 
     # --- input -------------------------------------------------------------------------------------------
     def add_speaker(self, speaker: str, image: np.ndarray, box: ImageBox) -> None:
@@ -164,7 +199,11 @@ class StreamingTracker:
         centre = (x + w / 2, y + h / 2)
         with _inference(self.model):
             features = self._embed([self._template_image(image, centre, max(w, h))])
-        self.speakers[speaker] = _Speaker(features, features, max(w, h), centre, self._depth_track())
+        observer = make_observer(self.config.observer)
+        if observer is not None:
+            observer.start(image, (x, y, w, h))
+        self.speakers[speaker] = _Speaker(features, features, max(w, h), centre, self._depth_track(), observer,
+                                          (w, h))
         self.last_image = image
 
     def push_audio(self, samples: Any) -> int:
@@ -186,29 +225,53 @@ class StreamingTracker:
         if not complete:
             tags.append("no-audio")
         ids = list(self.speakers)
+        seen = [self._observe(self.speakers[s], None if "bad-frame" in tags else image) for s in ids]
         cuts = [search_crop(image, self.speakers[s].centre, self.model.config.crop_size) for s in ids]
         with _inference(self.model):
             crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
             templates = TemplateFeatures(torch.cat([self.speakers[s].template for s in ids]))
             visual, observation = self.model.observe(templates, crops)
             origins = torch.tensor([o for _, o in cuts], dtype=torch.float64)
-            faces = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
+            own = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
+            peaks = origins + observation.center.double()
+            self.last_peaks = {s: (float(observation.score[i]), (float(peaks[i, 0]), float(peaks[i, 1])))
+                               for i, s in enumerate(ids)}
+            faces = [own[i] if seen[i] is None else seen[i] for i in range(len(ids))]
             maps = [self._vggcf(gcc, face, origin) for face, origin in zip(faces, origins)]
             size = float(self.model.config.crop_size)
             self.last_maps = {s: (m, (float(o[0]), float(o[1]), size)) for s, m, o in zip(ids, maps, origins)}
             position, quality = self.model.fuse(visual, torch.stack([m.maps for m in maps]))
             uv = origins + position.double()
-            return [self._finish(s, image, uv[i], faces[i], maps[i], float(quality[i]), list(tags), gcc, t)
-                    for i, s in enumerate(ids)]
+            return [self._finish(s, image, uv[i], faces[i], maps[i], float(quality[i]), list(tags), gcc, t,
+                                 seen[i], own[i]) for i, s in enumerate(ids)]
+
+    def _observe(self, state: _Speaker, image: np.ndarray | None) -> ImageBox | None:
+        """The external observer's box in `image` (None without one, on a bad frame, or when it lost the
+        target); the next crop is centred on it."""
+        if state.observer is None or image is None:
+            return None
+        box = state.observer.observe(image)
+        if box is not None:
+            state.centre, state.size = _centre(box), (box[2], box[3])
+        return box
 
     # --- one speaker's result ----------------------------------------------------------------------------
     def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, maps: AcousticMaps,
-                quality: float, tags: list[str], gcc: Tensor, t: float) -> Estimate:
-        """Clamp, apply the template rule, 3D: the speaker's `Estimate` for this frame (`maps`: its vgGCF,
-        `gcc` (m1, P, width): the frame's audio window)."""
+                quality: float, tags: list[str], gcc: Tensor, t: float, seen: ImageBox | None,
+                own: ImageBox | None) -> Estimate:
+        """Observer agreement, clamp, the template rule, 3D: the speaker's `Estimate` for this frame (`maps`:
+        its vgGCF, `gcc` (m1, P, width): the frame's audio window, `seen`: the external observer's box,
+        `own`: STNet's own visual observation as a box)."""
         state = self.speakers[speaker]
         if face is None:
             tags.append("no-face")
+        restart = None
+        if state.observer is not None and own is not None and "bad-frame" not in tags:
+            peak = (own[0] + own[2] / 2, own[1] + own[3] / 2)
+            if seen is not None and math.dist(peak, _centre(seen)) <= self.config.agreement * state.side:
+                uv = torch.tensor(_centre(seen), dtype=uv.dtype)
+            elif 0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height:  # not on the padding
+                restart = peak
         clamped = self._clamp(uv)
         if not torch.equal(clamped, uv):
             tags.append("clamped")
@@ -224,6 +287,10 @@ class StreamingTracker:
                 state.centre = (face[0] + face[2] / 2, face[1] + face[3] / 2)
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
+        if restart is not None and state.observer is not None:
+            w, h = state.size
+            state.observer.start(image, (restart[0] - w / 2, restart[1] - h / 2, w, h))
+            tags.append("restart")
         (x, y, z), heard = self._world_point(speaker, uv, gcc, maps, t)
         if not heard:
             tags.append("no-depth")
@@ -309,6 +376,10 @@ def _inference(model: STNet) -> Any:
     """`STNet.inference` if the model was switched back to training mode, else only ``torch.inference_mode``
     (switching modes walks every submodule: about 1 ms a frame)."""
     return model.inference() if model.training else torch.inference_mode()
+
+
+def _centre(box: ImageBox) -> tuple[float, float]:
+    return box[0] + box[2] / 2, box[1] + box[3] / 2
 
 
 def _face(observation: Any, origin: Tensor) -> ImageBox | None:

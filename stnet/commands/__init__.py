@@ -13,7 +13,7 @@ from importlib import import_module
 
 from ..strict_json import to_json
 
-COMMANDS = ("simulate", "train", "track", "eval", "demo")
+COMMANDS = ("simulate", "train", "calibrate", "track", "eval", "demo")
 """The sub-commands, in the order `stnet --help` lists them; `stnet.commands.<name>` implements each."""
 
 

@@ -88,7 +88,7 @@ def _demo(args: argparse.Namespace, out: Path, final: Path) -> dict:
     model = load_model(None)
     step(3, "tracking both speakers with the shipped weights; plots and the video with its acoustic maps")
     recorder = map_recorder(sequence, args.camera, None, every_frame=True)
-    config = TrackerConfig()
+    config = TrackerConfig.for_model(model)
     tracks = track_sequence(model, sequence, args.camera, config=config, on_frame=recorder)
     files += write_outputs(sequence, args.camera, tracks, out, video=True, recorder=recorder, video_maps=True,
                            thresholds=(config.theta1, config.theta2))
@@ -100,14 +100,25 @@ def _demo(args: argparse.Namespace, out: Path, final: Path) -> dict:
     table = tables(rows) + "\n" + method_legend(rows)
     files.append(write_text(out / "metrics.md", table + "\n"))
     files.append(write_text(out / "metrics.json", to_json(metrics_document(rows), indent=1) + "\n"))
-    summary.update(metrics=rows, scene=str(final / folder.relative_to(out)))
+    summary.update(metrics=rows, scene=str(final / folder.relative_to(out)), verdict=verdict(rows))
     summary["files"] = [str(final / Path(f).relative_to(out)) for f in [*files, out / "summary.json"]]
     summary["seconds"] = round(time.perf_counter() - t0, 2)
     write_text(out / "summary.json", to_json(summary, indent=1) + "\n")  # last: after scoring, with the time
     if not args.json:
         _print_table(summary)
         print(table)
+        print(summary["verdict"])
     return summary
+
+
+def verdict(rows: list[dict]) -> str:
+    """One line comparing STNet with CSRT on the demo scene: MOTA, identity switches and 2D MAE."""
+    by = {r["method"]: r for r in rows}
+    s, c = by["stnet"], by["csrt"]
+    better = (s["mota"], -s["ids"], -s["mae_px"]) >= (c["mota"], -c["ids"], -c["mae_px"])
+    return (f"verdict: STNet {'matches or beats' if better else 'loses to'} CSRT on this scene: MOTA "
+            f"{s['mota']:.1f} vs {c['mota']:.1f}, identity switches {s['ids']} vs {c['ids']}, MAE "
+            f"{s['mae_px']:.1f} vs {c['mae_px']:.1f} px")
 
 
 def _print_table(summary: dict) -> None:

@@ -74,7 +74,7 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
     if args.fuse and "stnet" not in methods:
         raise ValueError("--fuse fuses the stnet tracks of each camera: add stnet to --methods")
     model = load_model(args.weights) if {"stnet", "vo"} & set(methods) else None
-    config = tracker_config(args)
+    config = tracker_config(args, model)
     if args.protocol or args.data or args.sequences or args.max_frames is not None:
         return run_protocol(args, methods, model, config, out)
     sources = args.sources or [args.split]

@@ -11,14 +11,16 @@ sequence given as ROOT::seqNN. Initial boxes default to each person's first grou
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from ..atomic import staged_files
 from ..crops import ImageBox
 from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
 from ..evaluate import ground_truth
-from ..model import load_model
+from ..model import PAPER_THRESHOLDS, PRESETS, STNet, get_preset, load_model
 from ..multicam import track_cameras, write_fused_csv, write_fused_json
+from ..observers import OBSERVERS
 from ..plots import (
     MapRecorder,
     full_image_maps,
@@ -58,10 +60,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def add_tracker_options(p: argparse.ArgumentParser) -> None:
     """The STNet tracker switches a user may change from the command line."""
-    p.add_argument("--theta1", type=float, default=TrackerConfig.theta1,
-                   help=f"template update threshold on the quality q (default {TrackerConfig.theta1})")
-    p.add_argument("--theta2", type=float, default=TrackerConfig.theta2,
-                   help=f"template reset threshold on q (default {TrackerConfig.theta2})")
+    p.add_argument("--theta1", type=float,
+                   help="template update threshold on the quality q (default: the weights' calibrated one, "
+                        f"else the paper's {PAPER_THRESHOLDS.theta1})")
+    p.add_argument("--theta2", type=float,
+                   help="template reset threshold on q (default: the weights' calibrated one, else the paper's "
+                        f"{PAPER_THRESHOLDS.theta2})")
+    p.add_argument("--thresholds", choices=("weights", "paper"), default="weights",
+                   help="weights: θ1, θ2, θv calibrated for the weights (`stnet calibrate`; default); paper: the "
+                        f"paper's θ1 {PAPER_THRESHOLDS.theta1}, θ2 {PAPER_THRESHOLDS.theta2} and the preset's θv")
+    p.add_argument("--observer", choices=OBSERVERS, default=TrackerConfig.observer,
+                   help="visual observer: stnet = STNet's own visual branch, csrt = OpenCV's CSRT checked by it "
+                        f"(default {TrackerConfig.observer}; docs/tracker.md)")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
@@ -69,9 +79,17 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                         "Kalman filter (default); dkmax = the depth plane of the highest vgGCF peak (the paper)")
 
 
-def tracker_config(args: argparse.Namespace) -> TrackerConfig:
-    """The `TrackerConfig` of the options `add_tracker_options` added."""
-    return TrackerConfig(theta1=args.theta1, theta2=args.theta2, update_reset=args.update_reset, depth=args.depth)
+def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConfig:
+    """The `TrackerConfig` of the options `add_tracker_options` added, for `model`'s weights. With
+    ``--thresholds paper`` the model's θv is set back to its preset's (the paper's)."""
+    paper = args.thresholds == "paper" or model is None
+    if args.thresholds == "paper" and model is not None and model.config.name in PRESETS:
+        model.config = model.config.replace(theta_v=get_preset(model.config.name).theta_v)
+    base = TrackerConfig() if paper else TrackerConfig.for_model(model)  # type: ignore[arg-type]
+    theta1 = base.theta1 if args.theta1 is None else args.theta1
+    theta2 = base.theta2 if args.theta2 is None else args.theta2
+    return dataclasses.replace(base, theta1=theta1, theta2=theta2, update_reset=args.update_reset, depth=args.depth,
+                               observer=args.observer)
 
 
 def open_sequence(spec: str) -> Sequence:
@@ -105,7 +123,7 @@ def run(args: argparse.Namespace) -> dict:
         sequence = open_sequence(args.sequence)
         if args.camera not in sequence.cameras:
             raise ValueError(f"--camera {args.camera}: the sequence has {', '.join(sequence.cameras)}")
-        config, boxes = tracker_config(args), parse_boxes(args.init)
+        config, boxes = tracker_config(args, model), parse_boxes(args.init)
         camera = sequence.rig.cameras[args.camera]
         for speaker, box in (boxes or {}).items():
             try:
@@ -144,7 +162,7 @@ def run_cameras(args: argparse.Namespace) -> dict:
         if missing:
             raise ValueError(f"--cameras: {', '.join(missing)} not in the sequence; it has "
                              f"{', '.join(sequence.cameras)}")
-        config = tracker_config(args)
+        config = tracker_config(args, model)
         result = track_cameras(model, sequence, cameras, config=config)
         fused = result.fused
         meta = {"sequence": sequence.name, "cameras": cameras}

@@ -14,13 +14,14 @@ from .checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
-from .config import GRID_STEP, STNetConfig
+from .config import GRID_STEP, PAPER_THRESHOLDS, STNetConfig, Thresholds
 from .losses import STNetLoss, gcf_pseudo_label, qam_label, stnet_loss
 from .presets import PRESETS, get_preset
 from .stnet import Observation, STNet, STNetOutput, TemplateFeatures, VisualObservation
 
 __all__ = [
     "GRID_STEP",
+    "PAPER_THRESHOLDS",
     "PRESETS",
     "SHIPPED_WEIGHTS",
     "CheckpointError",
@@ -31,6 +32,7 @@ __all__ = [
     "STNetLoss",
     "STNetOutput",
     "TemplateFeatures",
+    "Thresholds",
     "VisualObservation",
     "gcf_pseudo_label",
     "get_preset",

@@ -6,6 +6,9 @@ statistics) and, in its header metadata under the key ``"stnet"``, a JSON object
     {"format": "stnet-checkpoint", "version": 1, "model": "STNet" | "GCFNet", "preset": "lite",
      "config": {... STNetConfig.to_dict() ...}, "sha256": "<digest of the tensors>", "metadata": {...}}
 
+``metadata["thresholds"]`` = {"theta1": .., "theta2": .., ...}, where present, are the weights' calibrated
+template thresholds (`stnet.calibration`); `load_checkpoint` puts them on ``model.thresholds``.
+
 Reading never unpickles anything. A file that is not a safetensors file, lacks the JSON, fails its
 checksum, or does not fit the model raises `CheckpointError` naming the file and the mismatch.
 """
@@ -29,7 +32,7 @@ from avgeom import __version__
 from ..atomic import atomic_path
 from ..strict_json import to_json
 from .audio import GCFNet
-from .config import STNetConfig
+from .config import STNetConfig, Thresholds
 from .stnet import STNet
 
 FORMAT = "stnet-checkpoint"
@@ -121,7 +124,23 @@ def load_checkpoint(path: str | os.PathLike[str], *, preset: str | None = None,
     except ValueError as e:  # a configuration the network cannot be built with (e.g. a template under its field)
         raise CheckpointError(f"{path}: bad configuration ({e})") from None
     _load_state(built, tensors, path)
+    if isinstance(built, STNet):
+        built.thresholds = _stored_thresholds(header, path)
     return built.eval()
+
+
+def _stored_thresholds(header: dict, path: str | os.PathLike[str]) -> Thresholds | None:
+    """The calibrated (theta1, theta2) of a checkpoint's metadata, checked, or None when it has none."""
+    stored = header["metadata"].get("thresholds")
+    if stored is None:
+        return None
+    try:
+        t1, t2 = (float(stored[k]) for k in ("theta1", "theta2"))
+    except (TypeError, KeyError, ValueError) as e:
+        raise CheckpointError(f"{path}: metadata.thresholds: expected theta1 and theta2 numbers ({e!r})") from None
+    if not 0 < t2 < t1:
+        raise CheckpointError(f"{path}: metadata.thresholds: expected 0 < theta2 < theta1, got {t1}, {t2}")
+    return Thresholds(t1, t2)
 
 
 SHIPPED_WEIGHTS = Path(__file__).parent.parent / "weights" / "stnet-lite.safetensors"

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from ..fields import integer_field, real_field
 
@@ -172,6 +172,19 @@ class STNetConfig:
     def replace(self, **changes: Any) -> STNetConfig:
         """A copy with some fields changed (unknown names raise TypeError)."""
         return dataclasses.replace(self, **changes)
+
+class Thresholds(NamedTuple):
+    """The tracker's template thresholds on the quality q for one set of weights: update when q >= theta1,
+    reset when q <= theta2 (0 < theta2 < theta1). `stnet.calibration` measures them on validation scenes
+    and keeps them in the checkpoint's header; `PAPER_THRESHOLDS` are the paper's for AV16.3."""
+
+    theta1: float
+    theta2: float
+
+
+PAPER_THRESHOLDS = Thresholds(0.98, 0.94)
+"""The paper's AV16.3 thresholds (docs/decisions.md, D2)."""
+
 
 def _entries(value: Any, field: str, lengths: range) -> tuple:
     """`value` (a list or tuple of `lengths` entries) as a tuple."""

@@ -25,7 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from .audio import AudioBranch
-from .config import STNetConfig
+from .config import STNetConfig, Thresholds
 from .fusion import CrossModalAttention
 from .heads import PositionHead, QualityAwareModule, SoftArgmaxHead
 from .layers import init_weights
@@ -97,6 +97,8 @@ class STNet(nn.Module):
         self.quality = QualityAwareModule(c, self.feature_size**2)
         self.register_buffer("box_sizes", self.visual.box_sizes().float(), persistent=False)
         init_weights(self)
+        self.thresholds: Thresholds | None = None
+        """The weights' calibrated template thresholds (from the checkpoint; None: not calibrated)."""
 
     def embed_template(self, template: Tensor) -> TemplateFeatures:
         """Template image (B, 3, T, T), RGB 0..255 -> features to pass to `forward` in its place."""

@@ -1,0 +1,76 @@
+"""Visual observers: what gives the STNet tracker its visual observation O_t of one speaker.
+
+The paper's reference code took O_t from a separate, pretrained Siamese tracker; this project's tracker
+takes it by default from an observer chosen here (`TrackerConfig.observer`):
+
+- ``"stnet"``: STNet's own visual branch, the peak of F^v in the search crop (the paper's VO);
+- ``"csrt"``: OpenCV's CSRT correlation-filter tracker (opencv-contrib), one per speaker, restarted by the
+  tracker wherever the audio-visual estimate overrules it (`stnet.tracker`, docs/tracker.md).
+
+An external observer follows `VisualObserver`: ``start(image, box)`` on the initial face box,
+``observe(image)`` per frame (the face box, or None when it has lost the target), ``restart`` at a
+box the tracker chose. Images are RGB (H, W, 3) uint8; boxes (x, y, w, h) px.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from .crops import ImageBox
+
+OBSERVERS = ("stnet", "csrt")
+"""The observer names `TrackerConfig.observer` accepts."""
+
+
+class VisualObserver(Protocol):
+    """One speaker's external visual observer (see the module docstring)."""
+
+    def start(self, image: np.ndarray, box: ImageBox) -> None: ...
+
+    def observe(self, image: np.ndarray) -> ImageBox | None: ...
+
+
+class CSRTObserver:
+    """OpenCV's CSRT on one target; `start` again to restart it at another box."""
+
+    def __init__(self) -> None:
+        self._tracker: cv2.Tracker | None = None
+
+    def start(self, image: np.ndarray, box: ImageBox) -> None:
+        """(Re)initialise on `box` (x, y, w, h) px in `image`; a box partly outside is cut to the image."""
+        h, w = image.shape[:2]
+        self._tracker = cv2.TrackerCSRT.create()
+        self._tracker.init(_bgr(image), clipped_box(box, w, h))
+
+    def observe(self, image: np.ndarray) -> ImageBox | None:
+        """The target's box in `image`, or None where CSRT reports a failure."""
+        if self._tracker is None:
+            raise RuntimeError("CSRTObserver.observe: call start first")
+        ok, box = self._tracker.update(_bgr(image))
+        return tuple(float(b) for b in box) if ok else None  # type: ignore[return-value]
+
+
+def make_observer(name: str) -> VisualObserver | None:
+    """A new external observer by name, or None for ``"stnet"`` (the model's own visual branch)."""
+    if name not in OBSERVERS:
+        raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {name!r}")
+    return CSRTObserver() if name == "csrt" else None
+
+
+def clipped_box(box: ImageBox, width: int, height: int) -> tuple[int, int, int, int]:
+    """An integer box of at least 4x4 px inside the image (CSRT rejects boxes that leave it): a box that
+    overlaps the image but sticks out is cropped to the image, then shifted inward to 4 px if smaller."""
+    x, y, w, h = box
+    x0, y0 = max(0, round(x)), max(0, round(y))
+    x1, y1 = min(width, round(x + w)), min(height, round(y + h))
+    if x1 <= x0 or y1 <= y0:
+        raise ValueError(f"box {box}: it does not overlap the {width}x{height} image")
+    bw, bh = max(4, x1 - x0), max(4, y1 - y0)
+    return min(x0, width - bw), min(y0, height - bh), bw, bh
+
+
+def _bgr(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR)

@@ -1,0 +1,149 @@
+"""Pluggable visual observers (`stnet.observers`), the tracker with an external observer, and the
+calibrated thresholds (`stnet.calibration`, `stnet calibrate`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
+
+from stnet.calibration import Calibration, calibrate, lower_tail_threshold, save_calibrated
+from stnet.commands import main
+from stnet.commands.demo import verdict
+from stnet.model import PAPER_THRESHOLDS, STNet, Thresholds, load_checkpoint, save_checkpoint
+from stnet.model.checkpoint import CheckpointError
+from stnet.observers import CSRTObserver, clipped_box, make_observer
+from stnet.tracker import TrackerConfig, track_sequence
+from tests._scenes import CAM, DEPTHS, RADIUS, BlobSequence
+
+
+@pytest.fixture(scope="module")
+def model() -> STNet:
+    torch.manual_seed(0)
+    return STNet("lite")
+
+
+def test_csrt_observer_follows_a_moving_blob(rig):
+    seq = BlobSequence(rig, frames=8)
+    obs = CSRTObserver()
+    c0 = seq.centres[0, 0]
+    obs.start(seq.frame(CAM, 0), (c0[0] - RADIUS, c0[1] - RADIUS, 2 * RADIUS, 2 * RADIUS))
+    for i in range(1, 8):
+        box = obs.observe(seq.frame(CAM, i))
+        assert box is not None
+        centre = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
+        assert np.linalg.norm(centre - seq.centres[i, 0]) < 3.0
+
+
+def test_observer_names():
+    assert make_observer("stnet") is None
+    assert isinstance(make_observer("csrt"), CSRTObserver)
+    with pytest.raises(ValueError, match="observer: expected one of stnet, csrt"):
+        make_observer("kcf")
+    with pytest.raises(RuntimeError, match="call start first"):
+        CSRTObserver().observe(np.zeros((10, 10, 3), np.uint8))
+    with pytest.raises(ValueError, match="observer: expected one of"):
+        TrackerConfig(observer="kcf")
+    with pytest.raises(ValueError, match="agreement"):
+        TrackerConfig(agreement=0.0)
+
+
+@given(st.floats(-50, 400), st.floats(-50, 300), st.floats(1, 80), st.floats(1, 80))
+def test_clipped_box_lies_inside_the_image(x, y, w, h):
+    width, height = 360, 288
+    if not (x < width and y < height and x + w > 0 and y + h > 0) or min(round(x + w), width) <= max(0, round(x)) \
+            or min(round(y + h), height) <= max(0, round(y)):
+        return
+    bx, by, bw, bh = clipped_box((x, y, w, h), width, height)
+    assert bx >= 0 and by >= 0 and bx + bw <= width and by + bh <= height and bw >= 4 and bh >= 4
+
+
+def test_tracker_with_csrt_observer_reports_its_box(model, rig):
+    """On blobs the untrained network's own peak is anywhere; where it confirms CSRT (agreement wide
+    enough to always hold) the estimate is CSRT's box centre, which follows the blob."""
+    seq = BlobSequence(rig, frames=6)
+    wide = TrackerConfig(observer="csrt", agreement=100.0)
+    tracks = track_sequence(model, seq, CAM, depths=DEPTHS, config=wide, progress=False)
+    for tr in tracks:
+        k = int(tr.speaker[-1]) - 1
+        err = np.linalg.norm(tr.uv - seq.centres[tr.frames, k], axis=1)
+        assert err.max() < 3.0, (tr.speaker, err)
+        assert not any("restart" in s for s in tr.state)
+
+
+def test_tracker_restarts_the_observer_where_the_peak_disagrees(model, rig):
+    seq = BlobSequence(rig, frames=4)
+    tight = TrackerConfig(observer="csrt", agreement=1e-6)  # the peak never lies exactly on CSRT's centre
+    tracks = track_sequence(model, seq, CAM, depths=DEPTHS, config=tight, progress=False)
+    assert all("restart" in s for tr in tracks for s in tr.state)
+
+
+@given(st.lists(st.tuples(st.floats(0, 1), st.booleans()), min_size=1, max_size=40), st.floats(0.05, 1),
+       st.integers(1, 10))
+def test_lower_tail_threshold_equals_a_plain_loop(pairs, share, min_count):
+    values = np.array([v for v, _ in pairs])
+    bad = np.array([b for _, b in pairs])
+    best = None
+    for v in sorted(set(values.tolist())):
+        tail = bad[values <= v]
+        if len(tail) >= min_count and tail.mean() >= share:
+            best = v
+    assert lower_tail_threshold(values, bad, share, min_count) == best
+
+
+def test_thresholds_round_trip_through_the_checkpoint(model, tmp_path):
+    cal = Calibration(0.9, 0.6, 0.25, 100, 0.1, ["blobs cam1"])
+    path = save_calibrated(model, cal, tmp_path / "w.safetensors", {"epoch": 3})
+    loaded = load_checkpoint(path)
+    assert loaded.thresholds == Thresholds(0.9, 0.6)
+    assert loaded.config.theta_v == 0.25
+    assert TrackerConfig.for_model(loaded).theta1 == 0.9 and TrackerConfig.for_model(loaded).theta2 == 0.6
+    assert TrackerConfig.for_model(STNet("lite")).theta1 == PAPER_THRESHOLDS.theta1  # uncalibrated: the paper's
+    torch.testing.assert_close(loaded.state_dict(), model.state_dict())
+
+
+@pytest.mark.parametrize("stored, why", [({"theta1": 0.5, "theta2": 0.7}, "0 < theta2 < theta1"),
+                                         ({"theta1": "x"}, "expected theta1 and theta2 numbers")])
+def test_bad_stored_thresholds_are_named(model, tmp_path, stored, why):
+    path = save_checkpoint(model, tmp_path / "bad.safetensors", metadata={"thresholds": stored})
+    with pytest.raises(CheckpointError, match=why):
+        load_checkpoint(path)
+
+
+def test_calibrate_measures_thresholds_in_range(model, rig):
+    seq = BlobSequence(rig, frames=8)
+    cal = calibrate(model, [seq], config=TrackerConfig(depth="dkmax"), min_count=2, progress=False)
+    assert 0 < cal.theta2 < cal.theta1 <= 1
+    assert cal.instances == 2 * 8 and cal.views == ["blobs cam1"]
+    assert np.isfinite(cal.theta_v)
+    with pytest.raises(ValueError, match="judged instances"):
+        calibrate(model, [seq], config=TrackerConfig(depth="dkmax"), min_count=1000, progress=False)
+
+
+def test_calibrate_command_refuses_a_folder_as_out(tmp_path, capsys):
+    assert main(["calibrate", "--out", str(tmp_path)]) == 2
+    assert "expected a .safetensors file path" in capsys.readouterr().err
+
+
+def test_thresholds_paper_option_restores_the_paper(model, tmp_path):
+    import argparse
+
+    from stnet.commands.track import add_tracker_options, tracker_config
+    p = argparse.ArgumentParser()
+    add_tracker_options(p)
+    calibrated = load_checkpoint(save_calibrated(model, Calibration(0.9, 0.6, 0.25, 10, 0.0, []),
+                                                 tmp_path / "c.safetensors"))
+    assert (tracker_config(p.parse_args([]), calibrated).theta2) == 0.6
+    paper = tracker_config(p.parse_args(["--thresholds", "paper"]), calibrated)
+    assert (paper.theta1, paper.theta2) == PAPER_THRESHOLDS and calibrated.config.theta_v == 0.3
+    assert tracker_config(p.parse_args(["--theta2", "0.5"]), calibrated).theta2 == 0.5
+
+
+def test_demo_verdict_line():
+    row = {"mota": 95.0, "ids": 0, "mae_px": 3.0}
+    line = verdict([{**row, "method": "stnet"}, {**row, "method": "csrt", "mota": 90.0}])
+    assert line.startswith("verdict: STNet matches or beats CSRT") and "MOTA 95.0 vs 90.0" in line
+    worse = verdict([{**row, "method": "stnet", "ids": 2}, {**row, "method": "csrt"}])
+    assert "loses to" in worse
