@@ -32,7 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from avgeom import AcousticSetup, Camera, gcf_fractional, tdoa
+from avgeom import AcousticSetup, Camera, gcf_fractional
+from avgeom.tdoa import path_differences
 
 from .kalman import TRAINED, ConstantVelocityKalman, KalmanNoise, ray_measurement
 
@@ -92,11 +93,15 @@ class PooledGCF:
         width = gcc.shape[-1]
         self.table = self.gcc[0] @ _resampler(width, upsample)  # (P, L)
         self._offset = torch.arange(gcc.shape[1]) * self.table.shape[1]
+        self._centre = torch.full((gcc.shape[1],), (width - 1) / 2, dtype=torch.float64)
 
     def lags(self, points: torch.Tensor) -> torch.Tensor:
-        """GCC lag-axis positions (..., P), fractional samples, of world points (..., 3)."""
+        """GCC lag-axis positions (..., P), fractional samples, of world points (..., 3): the TDOA in
+        samples (`avgeom.tdoa.path_differences` on the setup's checked pairs, no re-validation per call)
+        plus the centre lag."""
         s = self.setup
-        return tdoa(points, s.mic_positions, s.pairs, s.c) * s.lag_rate + (self.gcc.shape[-1] - 1) / 2
+        return path_differences(torch.as_tensor(points, dtype=torch.float64), s.mic_positions, s.pairs,
+                                s.lag_rate / s.c, self._centre)
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """GCF (...) at world points (..., 3), from the resampled table."""

@@ -84,7 +84,7 @@ class FusionConfig:
     sigma_audio: float = 0.3
     min_quality: float = 0.5
     drop_tags: tuple[str, ...] = ("no-face", "clamped", "bad-frame")
-    gate_px: float = 20.0
+    gate_px: float = 10.0
     max_gap_s: float = 0.1
     kalman: KalmanNoise = FUSED_KALMAN
     mouth_drop_m: float = -0.056

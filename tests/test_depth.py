@@ -276,3 +276,14 @@ def test_depth_option_reaches_the_tracker_config():
     assert tracker_config(parser.parse_args(["--depth", "dkmax"])).depth == "dkmax"
     with pytest.raises(ValueError, match="depth"):
         TrackerConfig(depth="planes")  # type: ignore[arg-type]
+
+
+def test_lags_are_the_tdoa_in_samples(rig):
+    """The fast path of `PooledGCF.lags` against `avgeom.tdoa` (validated inputs, seconds)."""
+    from avgeom import tdoa
+
+    setup = AcousticSetup.from_rig(rig)
+    field = PooledGCF(torch.zeros(1, setup.pairs.shape[0], setup.width, dtype=torch.float64), setup)
+    points = torch.rand(50, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1)) * 3 - 1
+    expected = tdoa(points, setup.mic_positions, setup.pairs, setup.c) * setup.lag_rate + (setup.width - 1) / 2
+    assert torch.allclose(field.lags(points), expected, atol=1e-9)
