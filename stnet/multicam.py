@@ -164,17 +164,16 @@ def ray_rows(ray: Ray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return ray_measurement(ray.origin, ray.direction, depth, ray.focal_px, ray.sigma_px)
 
 
-def triangulate(rays: Sequence[Ray], audio: np.ndarray | None = None, sigma_audio: float = 0.3,
-                start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+def triangulate(rays: Sequence[Ray], audio: np.ndarray | None = None,
+                sigma_audio: float = 0.3) -> tuple[np.ndarray, np.ndarray] | None:
     """The weighted least-squares point (3,) m of `rays` (each across its direction, error sigma_px at
     the point's depth) and the `audio` point (3,) m of isotropic error `sigma_audio`, with its covariance
     (3, 3) m^2; None when they do not fix a point (one ray and no audio, or parallel rays). The errors
-    depend on the depth, so the point is solved twice: first at `start`'s depths (default: the audio
-    point, else 3 m), then at the first solution's."""
+    depend on the depth, so the point is solved twice: first at the audio point's depths (3 m without
+    it), then at the first solution's."""
     if audio is None and len(rays) < 2:
         return None
-    guess = audio if audio is not None else (start if start is not None else None)
-    point = None
+    guess, point = audio, None
     for _ in range(2):
         info, rhs = np.zeros((3, 3)), np.zeros(3)
         for ray in rays:
