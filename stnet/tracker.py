@@ -24,8 +24,9 @@ branch and the fusion run once per frame for all speakers (one batch). See ``doc
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -69,6 +70,9 @@ class TrackerConfig:
     agreement: with an external observer, its box centre is reported while STNet's own visual peak lies
     within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
     position is reported (see step 4 above).
+    separation: identities through crossings: where two speakers' estimates come closer than separation x
+    the smaller initial face side, the one whose visual peak score fits its own recent scores less coasts
+    on its recent motion ("coast": no template update, no observer restart) until they part; 0 = off.
     """
 
     theta1: float = PAPER_THRESHOLDS.theta1
@@ -87,6 +91,7 @@ class TrackerConfig:
     kalman: KalmanNoise = TRAINED
     observer: str = "stnet"
     agreement: float = 1.0
+    separation: float = 0.0
 
     @classmethod
     def for_model(cls, model: STNet, **changes: Any) -> TrackerConfig:
@@ -109,6 +114,8 @@ class TrackerConfig:
                              f"got {self.depth!r}")
         if self.observer not in OBSERVERS:
             raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {self.observer!r}")
+        if not self.separation >= 0:
+            raise ValueError(f"separation: expected a factor >= 0 of the face side (0 = off), got {self.separation}")
         if not self.agreement > 0:
             raise ValueError(f"agreement: expected a factor > 0 of the observed box side, got {self.agreement}")
 
@@ -116,8 +123,9 @@ class TrackerConfig:
 class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
-    "update" or "reset"; "restart" when an external observer was restarted at the estimate; "track" when
-    there is nothing to report."""
+    "update" or "reset"; "restart" when an external observer was restarted at the estimate, "coast" when the
+    estimate is the speaker's motion while another speaker holds its place; "track" when there is nothing
+    to report."""
 
     speaker: str
     u: float
@@ -136,6 +144,12 @@ def decide(quality: float, config: TrackerConfig) -> Literal["track", "update", 
     return "reset" if quality <= config.theta2 else "track"
 
 
+HISTORY = 10
+"""Frames of a speaker's recent positions and scores kept for its motion and appearance."""
+MAX_COAST_S = 1.5
+"""A coasting speaker moves on its last velocity for at most this long (s), then holds."""
+
+
 @dataclass
 class _Speaker:
     """Per-speaker state: initial and current template features (1, C, k, k), the initial target scale
@@ -149,11 +163,35 @@ class _Speaker:
     track3d: DepthTrack | None = None
     observer: VisualObserver | None = None
     size: tuple[float, float] = (0.0, 0.0)
+    history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
+    """The last frames not coasted: (t s, u px, v px, visual peak score)."""
 
     @property
     def side(self) -> float:
         """max(w, h) px of the external observer's last box."""
         return max(self.size)
+
+    def remember(self, t: float, uv: Tensor, score: float) -> None:
+        self.history.append((t, float(uv[0]), float(uv[1]), score))
+
+    def appearance(self, score: float) -> float:
+        """`score` (max F^v) against the speaker's median score over its history (1 when it has none)."""
+        if not self.history:
+            return 1.0
+        typical = float(np.median([h[3] for h in self.history]))
+        return score / typical if typical > 0 else score
+
+    def predict(self, t: float) -> Tensor:
+        """The image position (2,) px at `t` by constant velocity from the history (held after
+        MAX_COAST_S, and where the history is too short)."""
+        if not self.history:
+            return torch.tensor(self.centre, dtype=torch.float64)
+        t1, u1, v1, _ = self.history[-1]
+        t0, u0, v0, _ = self.history[0]
+        if t1 - t0 <= 0:
+            return torch.tensor((u1, v1), dtype=torch.float64)
+        dt = min(t - t1, MAX_COAST_S)
+        return torch.tensor((u1 + (u1 - u0) / (t1 - t0) * dt, v1 + (v1 - v0) / (t1 - t0) * dt), dtype=torch.float64)
 
 
 class StreamingTracker:
@@ -242,8 +280,36 @@ class StreamingTracker:
             self.last_maps = {s: (m, (float(o[0]), float(o[1]), size)) for s, m, o in zip(ids, maps, origins)}
             position, quality = self.model.fuse(visual, torch.stack([m.maps for m in maps]))
             uv = origins + position.double()
-            return [self._finish(s, image, uv[i], faces[i], maps[i], float(quality[i]), list(tags), gcc, t,
-                                 seen[i], own[i]) for i, s in enumerate(ids)]
+            tagged = [list(tags) for _ in ids]
+            placed = [self._place(self.speakers[s], uv[i], seen[i], own[i], tagged[i]) for i, s in enumerate(ids)]
+            coast = self._conflicts(ids, [p for p, _ in placed], [self.last_peaks[s][0] for s in ids])
+            out = []
+            for i, s in enumerate(ids):
+                position_i, restart = placed[i]
+                if coast[i]:
+                    position_i, restart = self._clamp(self.speakers[s].predict(t)), None
+                    tagged[i].append("coast")
+                else:
+                    self.speakers[s].remember(t, position_i, self.last_peaks[s][0])
+                out.append(self._finish(s, image, position_i, faces[i], maps[i], float(quality[i]), tagged[i], gcc,
+                                        t, restart, coast[i]))
+            return out
+
+    def _conflicts(self, ids: list[str], uv: list[Tensor], scores: list[float]) -> list[bool]:
+        """Which speakers coast this frame: of two estimates closer than `separation` x the smaller initial
+        face side (both on one person), the one whose visual peak score is lower against its own recent
+        scores (the speaker's appearance fits the place less) coasts on its motion."""
+        coast = [False] * len(ids)
+        if self.config.separation <= 0:
+            return coast
+        states = [self.speakers[s] for s in ids]
+        fit = [st.appearance(score) for st, score in zip(states, scores)]
+        for i in range(len(ids)):
+            for j in range(i + 1, len(ids)):
+                near = self.config.separation * min(states[i].scale, states[j].scale)
+                if float(torch.linalg.vector_norm(uv[i] - uv[j])) < near:
+                    coast[i if fit[i] < fit[j] else j] = True
+        return coast
 
     def _observe(self, state: _Speaker, image: np.ndarray | None) -> ImageBox | None:
         """The external observer's box in `image` (None without one, on a bad frame, or when it lost the
@@ -256,18 +322,16 @@ class StreamingTracker:
         return box
 
     # --- one speaker's result ----------------------------------------------------------------------------
-    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, maps: AcousticMaps,
-                quality: float, tags: list[str], gcc: Tensor, t: float, seen: ImageBox | None,
-                own: ImageBox | None) -> Estimate:
-        """Observer agreement, clamp, the template rule, 3D: the speaker's `Estimate` for this frame (`maps`:
-        its vgGCF, `gcc` (m1, P, width): the frame's audio window, `seen`: the external observer's box,
-        `own`: STNet's own visual observation as a box)."""
-        state = self.speakers[speaker]
-        if face is None:
+    def _place(self, state: _Speaker, uv: Tensor, seen: ImageBox | None, own: ImageBox | None,
+               tags: list[str]) -> tuple[Tensor, tuple[float, float] | None]:
+        """The speaker's image position from the fused one `uv` (2,) px and the external observer's box
+        `seen` checked by STNet's own visual observation `own` (step 4), clamped; and where to restart the
+        observer (None: keep it)."""
+        if own is None and seen is None:
             tags.append("no-face")
         restart = None
         if state.observer is not None and own is not None and "bad-frame" not in tags:
-            peak = (own[0] + own[2] / 2, own[1] + own[3] / 2)
+            peak = _centre(own)
             if seen is not None and math.dist(peak, _centre(seen)) <= self.config.agreement * state.side:
                 uv = torch.tensor(_centre(seen), dtype=uv.dtype)
             elif 0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height:  # not on the padding
@@ -275,8 +339,16 @@ class StreamingTracker:
         clamped = self._clamp(uv)
         if not torch.equal(clamped, uv):
             tags.append("clamped")
-        uv = clamped
-        action = decide(quality, self.config) if self._update_reset() else "track"
+        return clamped, restart
+
+    def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, maps: AcousticMaps,
+                quality: float, tags: list[str], gcc: Tensor, t: float, restart: tuple[float, float] | None,
+                coast: bool) -> Estimate:
+        """The template rule (not while coasting), the observer restart, 3D: the speaker's `Estimate` at
+        the image position uv (2,) px (`maps`: its vgGCF, `face`: the box that guided it, `gcc` (m1, P,
+        width): the frame's audio window)."""
+        state = self.speakers[speaker]
+        action = decide(quality, self.config) if self._update_reset() and not coast else "track"
         state.centre = (float(uv[0]), float(uv[1]))
         if action == "update":
             side = state.scale if face is None else face[2]

@@ -147,3 +147,41 @@ def test_demo_verdict_line():
     assert line.startswith("verdict: STNet matches or beats CSRT") and "MOTA 95.0 vs 90.0" in line
     worse = verdict([{**row, "method": "stnet", "ids": 2}, {**row, "method": "csrt"}])
     assert "loses to" in worse
+
+
+def _tracker_with_two(model, rig, separation):
+    from stnet.tracker import StreamingTracker
+    seq = BlobSequence(rig, frames=2)
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(separation=separation, depth="dkmax"))
+    for k, name in enumerate(("a", "b")):
+        c = seq.centres[0, k]
+        tracker.add_speaker(name, seq.frame(CAM, 0), (c[0] - RADIUS, c[1] - RADIUS, 2 * RADIUS, 2 * RADIUS))
+    return tracker
+
+
+def test_the_speaker_whose_appearance_fits_less_coasts(model, rig):
+    tracker = _tracker_with_two(model, rig, 0.5)
+    for t in np.arange(5) * 0.04:  # a history: a scores about 2, b about 4
+        tracker.speakers["a"].remember(t, torch.tensor([100.0 + 10 * t, 50.0]), 2.0)
+        tracker.speakers["b"].remember(t, torch.tensor([200.0, 50.0]), 4.0)
+    same = [torch.tensor([150.0, 50.0]), torch.tensor([152.0, 50.0])]  # closer than 0.5 x 28 px
+    assert tracker._conflicts(["a", "b"], same, [2.0, 1.0]) == [False, True]  # b fits 1/4, a 2/2
+    assert tracker._conflicts(["a", "b"], same, [0.5, 4.0]) == [True, False]
+    apart = [torch.tensor([150.0, 50.0]), torch.tensor([180.0, 50.0])]
+    assert tracker._conflicts(["a", "b"], apart, [0.5, 4.0]) == [False, False]
+    assert _tracker_with_two(model, rig, 0.0)._conflicts(["a", "b"], same, [0.5, 4.0]) == [False, False]
+
+
+def test_coasting_continues_the_recent_motion_then_holds(model, rig):
+    from stnet.tracker import MAX_COAST_S
+    state = _tracker_with_two(model, rig, 0.5).speakers["a"]
+    for k in range(5):  # 2 px a frame to the right at 25 frames/s: 50 px/s
+        state.remember(k * 0.04, torch.tensor([100.0 + 2 * k, 80.0]), 1.0)
+    np.testing.assert_allclose(state.predict(0.16 + 0.2).numpy(), [108.0 + 10.0, 80.0])
+    np.testing.assert_allclose(state.predict(0.16 + 10.0).numpy(), [108.0 + 50 * MAX_COAST_S, 80.0])
+    assert state.appearance(0.5) == 0.5
+
+
+def test_separation_must_not_be_negative():
+    with pytest.raises(ValueError, match="separation"):
+        TrackerConfig(separation=-1.0)
