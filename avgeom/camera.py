@@ -32,7 +32,7 @@ from kornia.geometry.calibration import distort_points
 from ._convert import NumpyLike, as_tensor, device_of, returns_input_kind
 
 UNDISTORT_MAX_STEPS = 12
-"""Most Newton steps of the undistortion; it stops earlier once no step exceeds the tolerance."""
+"""Most Newton steps of the undistortion; it stops earlier once no residual exceeds the tolerance."""
 
 
 class Camera:
@@ -211,7 +211,9 @@ class Camera:
         _require_positive_depth(d)
         M_inv, b = self._camera_to_world(uv)
         directions = self._rays(uv) @ M_inv.T
-        return torch.addcmul(b, d.reshape((-1,) + (1,) * directions.ndim), directions)
+        # b + d directions for every depth: one outer product (depths, 3 points) onto b repeated per point
+        planes = torch.addmm(b.repeat(directions.numel() // 3)[None], d[:, None], directions.reshape(1, -1))
+        return planes.reshape(d.shape[0], *directions.shape)
 
     @overload
     def is_visible(self, points: torch.Tensor) -> torch.Tensor: ...
@@ -232,10 +234,11 @@ class Camera:
         K, dist = self.K.to(uv), self.dist.to(uv)
         y = (uv[..., 1] - K[1, 2]) / K[1, 1]
         x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
-        xu = undistort_normalized(torch.stack([x, y], dim=-1), dist)
-        rays = torch.cat([xu, torch.ones_like(xu[..., :1])], dim=-1)
-        valid = torch.isfinite(xu).all(-1, keepdim=True) & (xu.square().sum(-1, keepdim=True) < self.valid_radius**2)
-        return torch.where(valid, rays, torch.full_like(rays, math.nan))
+        if uv.numel():
+            x, y = _undistort(x, y, dist)
+        valid = torch.addcmul(x * x, y, y) < self.valid_radius**2  # NaN and inf fail it too
+        xyz = (x, y, torch.ones_like(x))
+        return torch.stack([torch.where(valid, c, math.nan) for c in xyz], dim=-1)
 
     def _camera_to_world(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(M^-1, -M^-1 t) in the dtype and on the device of `like`: X_world = M^-1 X_cam - M^-1 t."""
@@ -260,34 +263,53 @@ def undistort_normalized(
     """Invert the Brown-Conrady distortion on normalised coordinates (..., 2) by Newton's method.
 
     Starts from x = xd / radial(xd) (one radial fixed-point step) and solves distort(x) = xd with the
-    analytic 2x2 Jacobian until no step exceeds 1e-12 (float64; 1e-6 in float32, its rounding floor);
-    differentiable (autograd through the steps). `dist` = (k1, k2, p1, p2, k3). AV16.3's cameras
-    converge to <= 1e-13 px in 5 steps (see the module docstring).
+    analytic 2x2 Jacobian until no residual |distort(x) - xd| exceeds 1e-14 (float64; 4e-7 in float32,
+    just above its rounding floor); differentiable (autograd through the steps). `dist` = (k1, k2, p1,
+    p2, k3). AV16.3's cameras converge to <= 1e-13 px in 5 steps (see the module docstring); on their
+    3 px grids 4 steps reach the float64 floor and 3 the float32 one.
     """
-    k1, k2, p1, p2, k3 = dist.unbind()
     if xd.numel() == 0:
         return xd.clone()
-    tol = 1e-12 if xd.dtype == torch.float64 else 1e-6
-    u, v = xd[..., 0], xd[..., 1]
-    r2 = u * u + v * v
-    start = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))).clamp(min=0.5)
-    X, Y = u / start, v / start
+    return torch.stack(_undistort(xd[..., 0], xd[..., 1], dist, max_steps), dim=-1)
+
+
+def _undistort(u: torch.Tensor, v: torch.Tensor, dist: torch.Tensor,
+               max_steps: int = UNDISTORT_MAX_STEPS) -> tuple[torch.Tensor, torch.Tensor]:
+    """`undistort_normalized` of the coordinates u, v (...) -> x, y (...). Written as element-wise
+    operations on whole tensors of one coordinate with 0-d coefficients, products and sums fused by
+    `addcmul` (about 45 operations a step): for a few thousand pixels each operation costs its call, and
+    this form is the cheapest per call in torch (broadcasts over a trailing axis of 2 cost several times
+    more)."""
+    k1, k2, p1, p2, k3 = dist.unbind()
+    tol = 1e-14 if u.dtype == torch.float64 else 4e-7  # residual; 4e-7 is about 3 float32 steps at 1
+    one = torch.ones((), dtype=u.dtype, device=u.device)
+    twice_p1, twice_p2, six_p1, six_p2 = 2 * p1, 2 * p2, 6 * p1, 6 * p2
+    g0, g1, g2 = 2 * k1, 4 * k2, 6 * k3  # 2 d(radial)/d(r2) = g0 + g1 r2 + g2 r2^2
+
+    def radial(r2: torch.Tensor) -> torch.Tensor:  # 1 + k1 r2 + k2 r2^2 + k3 r2^3
+        return torch.addcmul(one, r2, torch.addcmul(k1, r2, torch.addcmul(k2, r2, k3)))
+
+    start = radial(torch.addcmul(u * u, v, v)).clamp(min=0.5)
+    x, y = u / start, v / start
     for _ in range(max_steps):
-        XX, YY, XY = X * X, Y * Y, X * Y
-        r2 = XX + YY
-        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        g = 2 * k1 + r2 * (4 * k2 + 6 * k3 * r2)  # d(radial)/dx = g * x
-        fx = X * radial + 2 * p1 * XY + p2 * (r2 + 2 * XX) - u  # residual distort(x) - xd
-        fy = Y * radial + p1 * (r2 + 2 * YY) + 2 * p2 * XY - v
-        a = radial + g * XX + 2 * p1 * Y + 6 * p2 * X  # Jacobian [[a, b], [b, d]]
-        d = radial + g * YY + 6 * p1 * Y + 2 * p2 * X
-        b = g * XY + 2 * p1 * X + 2 * p2 * Y
-        inv_det = 1 / (a * d - b * b)
-        step_x, step_y = (d * fx - b * fy) * inv_det, (a * fy - b * fx) * inv_det
-        X, Y = X - step_x, Y - step_y
-        if not bool(torch.maximum(step_x.abs().max(), step_y.abs().max()) > tol):
+        xx, yy, xy = x * x, y * y, x * y
+        r2 = xx + yy
+        rad = radial(r2)
+        # residual distort(x) - xd, with distort = x radial + (2 p1 xy + p2 (r2 + 2 x^2), p1 (r2 + 2 y^2) + 2 p2 xy)
+        fx = torch.addcmul(torch.addcmul(x * rad, xy, twice_p1), torch.add(r2, xx, alpha=2), p2) - u
+        fy = torch.addcmul(torch.addcmul(y * rad, torch.add(r2, yy, alpha=2), p1), xy, twice_p2) - v
+        if max(float(fx.detach().abs().max()), float(fy.detach().abs().max())) <= tol:
             break
-    return torch.stack([X, Y], dim=-1)
+        # its Jacobian [[a, b], [b, d]], g = 2 d(radial)/d(r2)
+        g = torch.addcmul(g0, r2, torch.addcmul(g1, r2, g2))
+        a = torch.addcmul(torch.addcmul(torch.addcmul(rad, g, xx), y, twice_p1), x, six_p2)
+        d = torch.addcmul(torch.addcmul(torch.addcmul(rad, g, yy), y, six_p1), x, twice_p2)
+        b = torch.addcmul(torch.addcmul(g * xy, x, twice_p1), y, twice_p2)
+        inv_det = torch.reciprocal(torch.addcmul(a * d, b, b, value=-1))
+        step_x = torch.addcmul(d * fx, b, fy, value=-1) * inv_det
+        step_y = torch.addcmul(a * fy, b, fx, value=-1) * inv_det
+        x, y = x - step_x, y - step_y
+    return x, y
 
 
 def _checked_matrix(x: Any, name: str, shape: tuple[int, int], dtype: torch.dtype) -> torch.Tensor:
@@ -312,7 +334,7 @@ def _points(x: Any, name: str, n: int, device: torch.device | None = None) -> to
     t = as_tensor(x, name, device=device)
     if t.ndim == 0 or t.shape[-1] != n:
         raise ValueError(f"{name}: expected shape (..., {n}), got {tuple(t.shape)}")
-    if not torch.isfinite(t).all():
+    if t.numel() and not bool(t.abs().max() <= torch.finfo(t.dtype).max):  # max propagates NaN
         raise ValueError(f"{name}: contains NaN or infinite values")
     return t
 
