@@ -272,8 +272,8 @@ def test_depth_option_reaches_the_tracker_config():
 
     parser = argparse.ArgumentParser()
     add_tracker_options(parser)
-    assert tracker_config(parser.parse_args([])).depth == "ray"
-    assert tracker_config(parser.parse_args(["--depth", "dkmax"])).depth == "dkmax"
+    assert tracker_config(parser.parse_args([]), None).depth == "ray"
+    assert tracker_config(parser.parse_args(["--depth", "dkmax"]), None).depth == "dkmax"
     with pytest.raises(ValueError, match="depth"):
         TrackerConfig(depth="planes")  # type: ignore[arg-type]
 
