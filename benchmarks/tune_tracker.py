@@ -24,6 +24,9 @@ from stnet.evaluate import ground_truth, run_method, score
 from stnet.model import load_model
 from stnet.tracker import TrackerConfig
 
+REFERENCE = "csrt-alone"
+"""The name of OpenCV's CSRT baseline in the table (a variant may use the observer "csrt")."""
+
 
 def parse_variant(text: str) -> tuple[str, TrackerConfig]:
     """NAME=FIELD:VALUE,... -> (NAME, TrackerConfig with those fields); values are read as the field's type."""
@@ -53,7 +56,7 @@ def main() -> None:
     rows = []
     for seq, cam in views:
         truth = ground_truth(seq, cam)
-        jobs = [(name, "stnet", cfg) for name, cfg in variants] + ([] if args.no_csrt else [("csrt", "csrt", None)])
+        jobs = [(name, "stnet", cfg) for name, cfg in variants] + ([] if args.no_csrt else [(REFERENCE, "csrt", None)])
         for name, method, cfg in jobs:
             t0 = time.perf_counter()
             row = score(seq, cam, run_method(method, model, seq, cam, cfg), name, truth)
@@ -63,7 +66,7 @@ def main() -> None:
                   f"{row['seconds']:.1f} s", flush=True)
     print("\n| variant | SOT MAE px | SOT ACC % | MOT MAE px | MOTA | IDS | s/view |")
     print("|---|---|---|---|---|---|---|")
-    for name in [n for n, _ in variants] + ([] if args.no_csrt else ["csrt"]):
+    for name in [n for n, _ in variants] + ([] if args.no_csrt else [REFERENCE]):
         mine = [r for r in rows if r["method"] == name]
         sot, mot = [r for r in mine if r["persons"] == 1], [r for r in mine if r["persons"] > 1]
         print(f"| {name} | {_mean(sot, 'mae_px'):.2f} | {_mean(sot, 'acc'):.1f} | {_mean(mot, 'mae_px'):.2f} | "

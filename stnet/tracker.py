@@ -165,6 +165,7 @@ class _Speaker:
     size: tuple[float, float] = (0.0, 0.0)
     history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     """The last frames not coasted: (t s, u px, v px, visual peak score)."""
+    coasting: bool = False
 
     @property
     def side(self) -> float:
@@ -286,6 +287,7 @@ class StreamingTracker:
             out = []
             for i, s in enumerate(ids):
                 position_i, restart = placed[i]
+                self.speakers[s].coasting = coast[i]
                 if coast[i]:
                     position_i, restart = self._clamp(self.speakers[s].predict(t)), None
                     tagged[i].append("coast")
@@ -318,7 +320,9 @@ class StreamingTracker:
             return None
         box = state.observer.observe(image)
         if box is not None:
-            state.centre, state.size = _centre(box), (box[2], box[3])
+            state.size = (box[2], box[3])
+            if not state.coasting:  # a coasting speaker's crop stays on its motion, not on the one it met
+                state.centre = _centre(box)
         return box
 
     # --- one speaker's result ----------------------------------------------------------------------------
