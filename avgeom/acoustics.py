@@ -7,7 +7,7 @@ the lag-axis indices those rows are read at, for every map, stream and tracker b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import torch
 
@@ -16,7 +16,7 @@ from ._convert import as_tensor, returns_input_kind
 from .gcc import gcc_phat
 from .grids import room_mask
 from .mics import checked_pairs
-from .tdoa import SPEED_OF_SOUND, max_lag_samples, rounded_path_differences
+from .tdoa import SPEED_OF_SOUND, incidence_matrix, max_lag_samples, rounded_path_differences
 
 if TYPE_CHECKING:
     from .rig import Rig
@@ -38,6 +38,7 @@ class AcousticSetup:
     source_box: tuple[torch.Tensor, torch.Tensor] | None = None
     upsample: int = 1
     max_lag: int = field(init=False)
+    _tables: dict[str, _DeviceTables] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fs", check_rate(self.fs, "fs"))
@@ -86,19 +87,25 @@ class AcousticSetup:
         without `flat`); with `flat`, positions in one GCC frame flattened to (P width,): index + p width
         for pair p. Non-finite points get the array centre's indices (`mask` excludes them)."""
         p = as_tensor(points, "points", torch.float64)
-        mics = self._mics_on(p.device)
-        p = _finite_or_centre(p, mics)
-        offset = torch.full((self.pairs.shape[0],), float(self.max_lag * self.upsample), dtype=torch.float64,
-                            device=p.device)
-        if flat:
-            offset += torch.arange(self.pairs.shape[0], device=p.device) * self.width
         if dtype not in (torch.int16, torch.int32, torch.int64) or (
                 flat and torch.iinfo(dtype).max < self.width * self.pairs.shape[0]):
             raise ValueError(f"dtype: expected an integer type that holds the indices, got {dtype}")
-        return rounded_path_differences(p, mics, self.pairs, self.lag_rate / self.c, offset, dtype)
+        tables = self._tables_on(p.device)
+        return rounded_path_differences(_finite_or_centre(p, tables.mics), tables.mics, tables.pairs,
+                                        self.lag_rate / self.c, tables.flat_offset if flat else tables.offset, dtype,
+                                        tables.incidence)
 
-    def _mics_on(self, device: torch.device) -> torch.Tensor:
-        return self.mic_positions if self.mic_positions.device == device else self.mic_positions.to(device)
+    def _tables_on(self, device: torch.device) -> _DeviceTables:
+        """The microphones, pairs, their incidence matrix and the lag offsets on `device`, made once."""
+        key = str(device)
+        if key not in self._tables:
+            mics, pairs = self.mic_positions.detach().to(device), self.pairs.to(device)
+            offset = torch.full((pairs.shape[0],), float(self.max_lag * self.upsample), dtype=torch.float64,
+                                device=device)
+            flat_offset = offset + torch.arange(pairs.shape[0], device=device) * self.width
+            self._tables[key] = _DeviceTables(mics, pairs, incidence_matrix(mics.shape[0], pairs, mics), offset,
+                                              flat_offset)
+        return self._tables[key]
 
     @returns_input_kind
     def mask(self, points: Any) -> torch.Tensor:
@@ -106,15 +113,23 @@ class AcousticSetup:
         a camera cannot image (NaN from `Camera.depth_planes`, e.g. off-image corners of a search crop at
         the image border) are masked: their GCF is 0, like points outside the source box."""
         points = as_tensor(points, "points")
-        finite = torch.isfinite(points).all(dim=-1)
-        # NaN fails room_mask too
-        return finite if self.source_box is None else finite & room_mask(points, self.source_box)
+        if self.source_box is None:
+            return torch.isfinite(points).all(dim=-1)
+        return room_mask(points, self.source_box)  # NaN and infinities fail its strict comparisons
+
+
+class _DeviceTables(NamedTuple):
+    mics: torch.Tensor
+    pairs: torch.Tensor
+    incidence: torch.Tensor
+    offset: torch.Tensor
+    flat_offset: torch.Tensor
 
 
 def _finite_or_centre(points: torch.Tensor, mic_positions: torch.Tensor) -> torch.Tensor:
     """`points` with non-finite ones replaced by the array centre (their lags are then finite; `mask`
     excludes them from every map)."""
-    finite = torch.isfinite(points).all(dim=-1, keepdim=True)
-    if bool(finite.all()):
+    if not points.numel() or bool(points.abs().max() <= torch.finfo(points.dtype).max):  # max propagates NaN
         return points
+    finite = torch.isfinite(points).all(dim=-1, keepdim=True)
     return torch.where(finite, points, mic_positions.mean(0).to(points.dtype))

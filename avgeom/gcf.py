@@ -147,11 +147,12 @@ def gcf(gcc: Any, lag_index: Any, paired: bool = False) -> Any:
 
 def gcc_columns(gcc: torch.Tensor) -> torch.Tensor:
     """GCC frames (T, P, width) as float64 columns (P width, T): the right operand of a look-up matrix."""
-    return gcc.to(torch.float64).reshape(gcc.shape[0], -1).T.contiguous()
+    frames = gcc.reshape(gcc.shape[0], -1)
+    return torch.empty(frames.shape[::-1], dtype=torch.float64, device=gcc.device).copy_(frames.T)
 
 
 def lookup_matrix(flat: torch.Tensor, n_cols: int) -> torch.Tensor:
-    """Sparse (Q, n_cols) matrix of ones at flat pair-lag positions (Q, P) int64 (lag index + p width):
+    """Sparse (Q, n_cols) matrix of ones at flat pair-lag positions (Q, P) (int32 or int64; lag index + p width):
     times `gcc_columns` it sums each point's P look-ups, for every frame at once. No range check."""
     return _rows_matrix(flat, n_cols, None)
 

@@ -213,16 +213,17 @@ def vggcf(
     n_frames, n_pairs = g.shape[:2]
     columns = gcc_columns(g)  # (P width, m1), oldest first
     w = selection.weights(n_frames, device)  # t = 0 (newest) first
-    sums = lookup_matrix(setup.lag_index(guide, flat=True).reshape(-1, n_pairs), columns.shape[0]) @ columns
+    guide_index = setup.lag_index(guide, flat=True, dtype=torch.int32).reshape(-1, n_pairs)
+    sums = lookup_matrix(guide_index, columns.shape[0]) @ columns
     guide_maps = sums.T.reshape(n_frames, *guide.shape[:2]).flip(0) * (w / n_pairs)[:, None, None]
     guide_maps = guide_maps * setup.mask(guide)
     t, k, scores = selection.choose(guide_maps.amax(dim=-1))
     # stage 2 at the chosen (t, k): one look-up table per distinct depth, read for all its frames at once
     maps = torch.empty(len(t), search.shape[1], dtype=torch.float64, device=device)
     depths_used, which = torch.unique(k, return_inverse=True)
-    for j, flat in enumerate(setup.lag_index(search[depths_used], flat=True)):
+    for j, flat in enumerate(setup.lag_index(search[depths_used], flat=True, dtype=torch.int32)):
         i = torch.nonzero(which == j)[:, 0]
-        maps[i] = (lookup_matrix(flat, columns.shape[0]) @ columns[:, n_frames - 1 - t[i]]).T
+        maps[i] = (lookup_matrix(flat, columns.shape[0]) @ columns.index_select(1, n_frames - 1 - t[i])).T
     maps = maps * (w[t] / n_pairs)[:, None]
     maps = maps * setup.mask(search[k])
     maps = maps.reshape(-1, *search_uv.shape[:2])

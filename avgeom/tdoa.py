@@ -71,13 +71,13 @@ def path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tens
     the TDOA in seconds, fs / c the delay in samples.
     """
     d = torch.cdist(points.reshape(-1, 3), mics, compute_mode="donot_use_mm_for_euclid_dist") * scale
-    out = d @ _incidence(mics.shape[0], pairs, d)
+    out = d @ incidence_matrix(mics.shape[0], pairs, d)
     if offset is not None:
         out += offset.to(d.dtype)
     return out.reshape(*points.shape[:-1], pairs.shape[0])
 
 
-def _incidence(n_mics: int, pairs: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+def incidence_matrix(n_mics: int, pairs: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     """(M, P) matrix with +1 at (i, p) and -1 at (j, p) for pair p = (i, j), in the dtype and on the device
     of `like`."""
     incidence = torch.zeros(n_mics, pairs.shape[0], dtype=like.dtype, device=like.device)
@@ -162,13 +162,16 @@ def lag_table(
 
 
 def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: torch.Tensor, scale: float,
-                             offset: torch.Tensor | None = None, dtype: torch.dtype = torch.int64) -> torch.Tensor:
+                             offset: torch.Tensor | None = None, dtype: torch.dtype = torch.int64,
+                             incidence: torch.Tensor | None = None) -> torch.Tensor:
     """rint(`path_differences`) as integers (..., P) of `dtype` (the caller makes sure they fit), the same
     arithmetic in blocks of points through one reused buffer (few, large operations: with another job on
-    the cores, each parallel operation can stall, so many small blocks cost more than they save)."""
+    the cores, each parallel operation can stall, so many small blocks cost more than they save).
+    `incidence` is the pairs' `incidence_matrix` if the caller keeps one."""
     flat = points.reshape(-1, 3)
     out = torch.empty(flat.shape[0], pairs.shape[0], dtype=dtype, device=points.device)
-    incidence = _incidence(mics.shape[0], pairs, flat)
+    if incidence is None:
+        incidence = incidence_matrix(mics.shape[0], pairs, flat)
     buffer = torch.empty(min(_CHUNK, flat.shape[0]), pairs.shape[0], dtype=flat.dtype, device=flat.device)
     for start in range(0, flat.shape[0], _CHUNK):
         block = flat[start:start + _CHUNK]
