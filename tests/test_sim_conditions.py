@@ -12,6 +12,7 @@ import pytest
 from stnet.data.files import DataFormatError
 from stnet.sim import make_scene, read_conditions, simulate
 from stnet.sim.audio import Acoustics
+from stnet.sim.body import body
 from stnet.sim.cli import add_simulate_parser, run_simulate
 from stnet.sim.conditions import CONDITIONS, apply_conditions, condition_labels
 from stnet.sim.effects import boxes_at, shake_rotation, turned_points
@@ -214,7 +215,7 @@ def test_look_alikes_dress_alike_and_are_labelled_when_close(rig):
     scene = make_scene("sot-stand", 3103, 12.0, rig, conditions="look-alike")
     target, twin = scene.people
     assert target.appearance == twin.appearance and target.height == twin.height and twin.speech.total == 0
-    frames, truth, labels = _labelled(scene, ["cam3"])
+    frames, truth, labels = _labelled(scene)
     n = len(frames["cam3"])
     close = labels.mask("cam3", "look-alike", "person1", n, ("on",))
     np.testing.assert_array_equal(close, labels.mask("cam3", "look-alike", "person2", n, ("on",)))
@@ -222,7 +223,17 @@ def test_look_alikes_dress_alike_and_are_labelled_when_close(rig):
     distance = np.linalg.norm(box[0][:, :2] + box[0][:, 2:] / 2 - box[1][:, :2] - box[1][:, 2:] / 2, axis=1)
     diagonal = np.maximum(np.hypot(box[0][:, 2], box[0][:, 3]), np.hypot(box[1][:, 2], box[1][:, 3]))
     assert (distance[close] < 1.5 * diagonal[close]).all() and not (distance[~close] < 1.5 * diagonal[~close]).any()
-    assert close[int(0.4 * n):].sum() >= 1.5 * scene.fps, "the twin crosses in front in the second half"
+    assert close[n // 4:].sum() >= 1.5 * scene.fps, "the twin comes close after a clean start"
+    for cam in scene.rig.cameras:  # the twin stands on the line to every camera: the target's mouth is hidden
+        near = labels.mask(cam, "look-alike", "person1", n, ("on",))
+        hidden = near & ~truth[cam]["person1"].visible
+        assert hidden.sum() >= 0.5 * scene.fps, cam
+        after = labels.mask(cam, "look-alike", "person1", n, ("after",))
+        assert np.flatnonzero(after).max() > np.flatnonzero(near).max(), "it walks away afterwards"
+    t = np.arange(n) / scene.fps
+    on = t[np.any([labels.mask(c, "look-alike", "person1", n, ("on",)) for c in scene.rig.cameras], axis=0)]
+    path = body(target, np.linspace(on.min(), on.max(), 40), scene.room.floor_z).center[:, 0]
+    assert np.linalg.norm(path - path[0], axis=1).max() < 0.1, "the target keeps still meanwhile"
 
 
 # --- audio ---------------------------------------------------------------------------------------------------

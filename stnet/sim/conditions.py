@@ -15,6 +15,7 @@ tracker has something to lose); the light, shake, blur and board windows fall wh
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -63,6 +64,12 @@ NOISE_SNR_DB = -5.0
 
 REVERB_RT60 = 1.0
 """`reverb`: reverberation time, seconds."""
+
+LOOKALIKE_HOLD_S = (1.2, 1.6)
+"""`look-alike`: range of the time the twin stands on the line from the target to each camera, seconds."""
+
+LOOKALIKE_FRONT = 0.3
+"""`look-alike`: how much nearer each camera than the target the twin stands on its line, metres."""
 
 LOOKALIKE_CLOSE = 1.5
 """`look-alike`: two look-alikes are close when their face-box centres are within this many face-box
@@ -179,26 +186,62 @@ def _flicker_on(view: View) -> dict[str, np.ndarray]:
 
 def _look_alike(scene: Scene, rng: np.random.Generator) -> Scene:
     """The target's twin (same clothing, hair, skin, eyes and height; silent) walks in from outside every
-    view, comes from 0.6 m aside of the still target to just in front of them (0.3 m nearer one camera,
-    on the line to it), stays there 2-3 s while the target talks on, and walks out again."""
+    view to 0.6 m beside the target, then steps in front of them onto the line to each camera in turn
+    (LOOKALIKE_FRONT nearer the camera; the cameras in the order of their direction, so the twin crosses
+    in front of the target), stays LOOKALIKE_HOLD_S on each line while the target talks on, and walks
+    out of every view again. The target keeps still from a quarter of the scene until then."""
     target = _target(scene)
-    hold = rng.uniform(2.0, 3.0)
-    t0 = _still_window(scene, target, rng, hold + 0.4, "look-alike") - 1.0  # the twin reaches the side then
-    head = _head_at(scene, target, t0 + 1.0 + hold / 2)
-    ends = None
-    for cam in rng.permutation(list(scene.rig.cameras)):
-        towards = scene.rig.cameras[cam].center.detach().numpy()[:2] - head[:2]
-        u = towards / np.linalg.norm(towards)
-        side = float(rng.choice([-1.0, 1.0])) * np.array([-u[1], u[0]])
-        a, b = head[:2] + 0.3 * u + 0.6 * side, head[:2] + 0.3 * u
-        if _clear_of_table(scene, a) and _clear_of_table(scene, b):
-            ends = (a, b)
-            break
-    if ends is None:
+    hold = rng.uniform(*LOOKALIKE_HOLD_S)
+    start = scene.duration * 0.25  # the target keeps still from here
+    now = body(target, np.array([start]), scene.room.floor_z)
+    head_xy = now.center[0, 0, :2]
+    head_offset = head_xy - target.position(start)
+    ahead = np.zeros(2)
+    lines = []
+    for cam in scene.rig.cameras.values():
+        towards = cam.center.detach().numpy()[:2] - head_xy
+        lines.append(towards / np.linalg.norm(towards))
+        ahead += lines[-1]
+    spots = []
+    for u in lines:  # the twin's head on the line from the target's head to the camera
+        if _clear_of_table(scene, head_xy + LOOKALIKE_FRONT * u - head_offset):
+            spots.append((float(np.arctan2(ahead[0] * u[1] - ahead[1] * u[0], ahead @ u)), u))
+    if not spots:
         raise ValueError(f"condition 'look-alike': no room in front of {target.id} (the table is in the way)")
-    twin = _visitor(scene, rng, ends[0], t0, 0.0, via=(ends[1], 0.5), stay=hold)
+    spots = [u for _, u in sorted(spots, key=lambda s: s[0])]
+    if rng.random() < 0.5:
+        spots.reverse()
+    line = [head_xy + LOOKALIKE_FRONT * u - head_offset for u in spots]
+    side = line[0] - line[-1] if len(line) > 1 else np.array([-spots[0][1], spots[0][0]])
+    side = side / np.linalg.norm(side)
+    first = line[0] + 0.6 * side
+    if not _clear_of_table(scene, first):
+        first = line[0] - 0.6 * side
+    speed = 0.6
+    legs = [first, *line]
+    visit = 0.4 + sum(max(float(np.linalg.norm(b - a)) / speed, 0.3) for a, b in itertools.pairwise(legs))
+    visit += len(line) * hold
+    latest = scene.duration - visit - 0.5
+    if latest < start + 0.5:
+        raise ValueError(f"condition 'look-alike': the twin's visit ({visit:.1f} s) does not fit after the "
+                         f"first quarter of this {scene.duration:g} s scene")
+    t0 = float(rng.uniform(start + 0.5, latest))
+    away = line[-1] + 0.5 * spots[-1]  # a step towards the camera first, clear of the target
+    twin = _visitor(scene, rng, first, t0, 0.0, via=[*((p, speed, hold) for p in line), (away, 1.0, 0.0)])
     twin = dataclasses.replace(twin, appearance=target.appearance, height=target.height)
+    target = dataclasses.replace(target, position=_pinned(target.position, start, t0 + visit + 0.5))
+    scene = _replace_person(scene, target)
     return _with(dataclasses.replace(scene, people=(*scene.people, twin)), look_alike=(target.id, twin.id))
+
+
+def _pinned(track: Trajectory, t0: float, t1: float) -> Trajectory:
+    """`track` holding its keyframed value at `t0` until `t1` (the sway goes on)."""
+    hold = track(t0) - _sway(track, t0)
+    before = [t for t in track.times if t < t0 - 1e-3]
+    after = [t for t in track.times if t > t1 + 1e-3]
+    values = [track(t) - _sway(track, t) for t in before] + [hold, hold] + [track(t) - _sway(track, t) for t in after]
+    return Trajectory(np.array([*before, t0, t1, *after]), np.stack(values), track.sway_amp, track.sway_freq,
+                      track.sway_phase)
 
 
 def _clear_of_table(scene: Scene, floor_xy: np.ndarray) -> bool:
@@ -207,17 +250,19 @@ def _clear_of_table(scene: Scene, floor_xy: np.ndarray) -> bool:
 
 
 def _visitor(scene: Scene, rng: np.random.Generator, spot: np.ndarray, t0: float, hold: float,
-             via: tuple[np.ndarray, float] | None = None, stay: float = 0.0) -> Person:
+             via: Sequence[tuple[np.ndarray, float, float]] = ()) -> Person:
     """A silent person who walks from the exit (outside every view) to the floor point `spot` (2,),
-    arriving 0.2 s before `t0`, stays `hold` + 0.4 s, then (with `via` = (point, speed)) walks slowly to
-    that point and stays `stay` s, and walks back out."""
+    arriving 0.2 s before `t0`, stays `hold` + 0.4 s, then walks on through `via` (floor point (2,),
+    speed m/s, stay s: facing the cameras there), and walks back out."""
     exit_ = table_point(_shift(scene), *WAYPOINTS["exit"])
     speed = 1.2
     walk = max(float(np.linalg.norm(spot - exit_)) / speed, 0.3)
     route = Itinerary(exit_, True, FACING_CAMERAS).pause(max(t0 - 0.2 - walk, 0.05))
     route.walk(spot, speed=speed).pause(hold + 0.4)
-    if via is not None:
-        route.walk(via[0], speed=via[1]).pause(stay, face=FACING_CAMERAS)
+    for point, pace, stay in via:
+        route.walk(point, speed=pace)
+        if stay > 0:
+            route.pause(stay, face=FACING_CAMERAS)
     route.walk(exit_, speed=speed)
     route.pause(max(scene.duration - route.t, 0.0) + 1.0)
     tops = {p.appearance.top for p in scene.people}
@@ -487,7 +532,8 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
     Condition("dark", "vision", "the light dims to 6 % (0.8 s), then goes off for 1-3 s", _dark, _dark_on),
     Condition("flicker", "vision", "the light flickers (40-160 ms steps between 2-8 % and 50-100 %) for 2-3 s",
               _flicker, _flicker_on),
-    Condition("look-alike", "vision", "the target's twin stops just in front of the still target for 2-3 s",
+    Condition("look-alike", "vision", "the target's twin stands in front of the target on the line to each camera "
+              "in turn (1.2-1.6 s each), then walks away",
               _look_alike, _look_alike_on),
     Condition("occlusion-person", "vision", "a bystander stands in front of the still target for 2.2-3 s",
               _occlusion_person, _occluded_on(True, False)),

@@ -38,10 +38,11 @@ ROBUST_SCENARIOS: dict[str, tuple[str, ...]] = {
     "target-silent": ("mot-stand", "mot-sit", "mot-cross", "mot-occlude", "mot-three"),
     "reverb": ("sot-walk", "sot-sit", "mot-sit", "sot-stand", "mot-three"),
     "noise": ("sot-stand", "sot-sit", "mot-cross", "sot-walk", "mot-sit"),
-    "meeting": ("mot-sit", "mot-stand", "mot-three", "mot-sit", "mot-stand"),
+    "meeting": ("mot-cross", "mot-stand", "mot-three", "mot-sit", "mot-stand"),
 }
 """Per condition (or preset), the scenarios of its robust scenes: the first for the test part (one where
-the condition breaks its modality: light, shake and blur on a walker, whom a blinded tracker loses),
+the condition breaks its modality: light, shake and blur on a walker, whom a blinded tracker loses; so the
+`meeting` test scene is two walkers in conversation),
 all five (at other seeds) for the training part."""
 
 ROBUST_TEST: tuple[SceneSpec, ...] = tuple(
