@@ -12,7 +12,7 @@ from typing import Any
 from ..data import Sequence, read_av163_sequence
 from ..model import get_preset
 from ..sim.pipeline import split_sequences
-from ..training import DEFAULTS, STAGES, SampleConfig, train
+from ..training import DEFAULTS, STAGES, AugmentConfig, SampleConfig, train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -45,6 +45,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="validation split: random by frame (reference) or the last block of each shard")
     p.add_argument("--val-fraction", type=float, default=0.2, help="validation share (default 0.2)")
     p.add_argument("--frame-step", type=int, default=1, help="use every n-th annotated frame (default 1)")
+    p.add_argument("--augment", action="store_true",
+                   help="augment the training samples on the fly (translation, scale, template, colour, darkening, "
+                        "blur, occlusion, look-alike distractors; the AugmentConfig defaults, docs/training.md); "
+                        "never the validation samples")
     p.add_argument("--cache", metavar="DIR", help="sample cache folder (default: RUNDIR/samples)")
     p.add_argument("--got10k", metavar="ROOT", help="GOT-10k root: visual pre-training on its pairs instead")
     p.add_argument("--init-visual", metavar="CKPT", help="visual checkpoint for the stnet stage")
@@ -78,4 +82,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                  args.out, seed=args.seed, resume=args.resume, split_mode=args.split, val_fraction=args.val_fraction,
                  samples=SampleConfig(frame_step=args.frame_step), cache=args.cache, got10k=args.got10k,
                  settings={"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "workers": args.workers},
-                 init=init, progress=not args.no_progress, device=args.device)
+                 init=init, progress=not args.no_progress, device=args.device,
+                 augment=AugmentConfig() if args.augment else None)

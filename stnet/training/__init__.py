@@ -1,8 +1,10 @@
-"""Training STNet: samples as the paper makes them, the three stages, distributed and resumable runs.
+"""Training STNet: samples as the paper makes them, their augmentation, the three stages, distributed and
+resumable runs.
 
 See ``docs/training.md``.
 """
 
+from .augment import AugmentConfig, AugmentedSet, augment_sample
 from .got10k import PairSet, TrackSequence, read_got10k
 from .loop import train_stage
 from .pipeline import train
@@ -23,6 +25,8 @@ from .tasks import GCFNetTask, STNetTask, VisualTask, build_task
 __all__ = [
     "DEFAULTS",
     "STAGES",
+    "AugmentConfig",
+    "AugmentedSet",
     "GCFNetTask",
     "PairSet",
     "Processes",
@@ -32,6 +36,7 @@ __all__ = [
     "StageSettings",
     "TrackSequence",
     "VisualTask",
+    "augment_sample",
     "build_task",
     "cache_sequences",
     "enlarged_box",

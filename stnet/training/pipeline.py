@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Mapping
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
@@ -21,6 +22,7 @@ from ..atomic import write_text
 from ..data import Sequence
 from ..model import STNetConfig
 from ..strict_json import to_json
+from .augment import AugmentConfig, AugmentedSet
 from .got10k import PairSet, read_got10k
 from .loop import train_stage
 from .processes import init_processes, seed_everything
@@ -34,12 +36,14 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
           val_fraction: float = 0.2, samples: SampleConfig | None = None, cache: str | os.PathLike[str] | None = None,
           got10k: str | os.PathLike[str] | None = None, settings: Mapping[str, Any] | None = None,
           init: Mapping[str, str | os.PathLike[str]] | None = None, progress: bool = True,
-          device: str | None = None) -> dict[str, Any]:
+          device: str | None = None, augment: AugmentConfig | None = None) -> dict[str, Any]:
     """Run `stages` (any of "visual", "gcfnet", "stnet", in that order) on the samples of `sequences`.
 
     settings: StageSettings fields to override in every stage (epochs, batch, lr, workers; None values
     ignored). got10k: a GOT-10k root for the visual stage's pairs instead of the sequences' samples.
-    init: {"visual" | "gcfnet": checkpoint} for the stnet stage. Returns the run summary.
+    init: {"visual" | "gcfnet": checkpoint} for the stnet stage. augment: on-the-fly augmentation of the
+    training samples of every stage (`AugmentedSet`; never of the validation samples; None: off).
+    Returns the run summary.
     """
     stages = [s for s in STAGES if s in set(stages)]
     samples = samples or SampleConfig()
@@ -58,11 +62,14 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
     data = SampleSet(shards)
     train_idx, val_idx = split(data, split_mode, val_fraction, seed)
     summary: dict[str, Any] = {"samples": len(data), "train": len(train_idx), "validation": len(val_idx),
-                               "split": split_mode, "shards": [str(s) for s in shards], "stages": {}}
+                               "split": split_mode, "shards": [str(s) for s in shards],
+                               "augment": None if augment is None else asdict(augment), "stages": {}}
     init = {k: Path(v) for k, v in (init or {}).items()}
     for stage in stages:
         stage_settings = with_overrides(DEFAULTS[stage], **dict(settings or {}))
         train_set, val_set = _stage_data(stage, data, train_idx, val_idx, config, got10k, seed)
+        if augment is not None:
+            train_set = AugmentedSet(train_set, augment, config.template_context, seed)
         if stage == "stnet":
             for branch in ("visual", "gcfnet"):
                 if branch not in init and (out / branch / "best.safetensors").is_file():
@@ -72,7 +79,8 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
         summary["stages"][stage] = train_stage(
             stage, task, train_set, val_set, out / stage, stage_settings, seed=seed, resume=resume,
             progress=progress, processes=pr,
-            metadata={"preset": config.name, "init": {k: str(v) for k, v in init.items()} if stage == "stnet" else {}})
+            metadata={"preset": config.name, "init": {k: str(v) for k, v in init.items()} if stage == "stnet" else {},
+                      "augment": summary["augment"]})
     if pr.main:
         write_text(out / "train.json", to_json(summary, indent=1))
     return summary
