@@ -4,8 +4,8 @@ Rows: `SampleSet` items read plainly (the baseline: what training without --augm
 through `AugmentedSet` with every probability 0 (the wrapper alone), with the ``--augment`` defaults, and
 with each operation alone at probability 1. Samples come from the tests' moving-face scenes at the
 preset's input sizes. Time: CPU seconds of this process (robust on a shared machine) and wall seconds,
-the median of ``--repeat`` passes. ``--train-step`` adds one STNet training step (batch 16, SGD) for
-scale; ``--data SEQ_DIR`` adds sample making (vgGCF included) on a real sequence. The load average is
+the median of ``--repeat`` passes. ``--train-step`` adds one training step of each stage (its default batch)
+for scale; ``--data SEQ_DIR`` adds sample making (vgGCF included) on a real sequence. The load average is
 printed with the table.
 
     python -m benchmarks.bench_augment [--repeat 5] [--preset lite] [--train-step] [--data SEQ_DIR]
@@ -28,6 +28,7 @@ from stnet.data import read_av163_sequence
 from stnet.model import STNetConfig, get_preset
 from stnet.training import (
     DEFAULTS,
+    STAGES,
     AugmentConfig,
     AugmentedSet,
     SampleConfig,
@@ -37,6 +38,7 @@ from stnet.training import (
     make_shard,
 )
 from stnet.training.augment import OFF
+from stnet.training.settings import Stage
 from tests._scenes import MovingFaceSequence
 
 
@@ -73,10 +75,11 @@ def augmentation_rows(samples: SampleSet, config: STNetConfig, repeat: int) -> l
     return rows
 
 
-def train_step(samples: SampleSet, config: STNetConfig, repeat: int) -> tuple[float, float]:
-    """CPU and wall seconds of one stnet-stage step (forward, backward, SGD) on a batch of 16."""
-    batch = default_collate([samples[i % len(samples)] for i in range(16)])
-    task = build_task("stnet", config, DEFAULTS["stnet"])
+def train_step(samples: SampleSet, config: STNetConfig, stage: Stage, repeat: int) -> tuple[int, float, float]:
+    """(batch, CPU s, wall s) of one step (forward, backward, optimiser) of `stage` at its default batch."""
+    settings = DEFAULTS[stage]
+    batch = default_collate([samples[i % len(samples)] for i in range(settings.batch)])
+    task = build_task(stage, config, settings)
     task.train()
     optimizer = torch.optim.SGD(task.parameters(), lr=1e-4, momentum=0.9)
 
@@ -86,7 +89,7 @@ def train_step(samples: SampleSet, config: STNetConfig, repeat: int) -> tuple[fl
         losses["total"].backward()
         optimizer.step()
 
-    return _times(step, repeat)
+    return (settings.batch, *_times(step, repeat))
 
 
 def sample_making(folder: str, config: STNetConfig, count: int = 24) -> tuple[int, float, float]:
@@ -104,7 +107,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5, help="timed passes per row (median)")
     ap.add_argument("--preset", default="lite", help="model preset giving the input sizes (default lite)")
-    ap.add_argument("--train-step", action="store_true", help="also time one stnet training step, batch 16")
+    ap.add_argument("--train-step", action="store_true", help="also time one training step of each stage")
     ap.add_argument("--data", metavar="SEQ_DIR", help="also time sample making on this AV16.3-layout sequence")
     args = ap.parse_args()
     config = get_preset(args.preset)
@@ -120,14 +123,18 @@ def main() -> None:
         for name, cpu, wall in rows:
             print(f"| {name} | {cpu:.0f} | {wall:.0f} | {1000 / cpu:.3f} |")
         if args.train_step:
-            cpu, wall = train_step(samples, config, max(1, min(args.repeat, 3)))
-            print(f"| stnet training step, batch 16 | {16 / cpu:.1f} | {16 / wall:.1f} | {1000 * cpu / 16:.0f} |")
+            steps = {stage: train_step(samples, config, stage, max(1, min(args.repeat, 3))) for stage in STAGES}
+            for stage, (b, cpu, wall) in steps.items():
+                print(f"| {stage} training step, batch {b} | {b / cpu:.1f} | {b / wall:.1f} | {1000 * cpu / b:.0f} |")
+            b, cpu, _ = steps["stnet"]
             extra = 1 / rows[2][1] - 1 / rows[0][1]
-            print(f"\nthe --augment defaults add {100 * extra / (cpu / 16):.1f} % to the CPU time per training sample")
+            share = f"\nthe --augment defaults add {100 * extra / (cpu / b):.1f} % to an stnet step's CPU s per sample"
     if args.data:
         n, cpu, wall = sample_making(args.data, config)
         print(f"| sample making (vgGCF), {n} samples of {os.path.basename(args.data.rstrip('/'))} | "
               f"{n / cpu:.1f} | {n / wall:.1f} | {1000 * cpu / n:.0f} |")
+    if args.train_step:
+        print(share)
 
 if __name__ == "__main__":
     main()
