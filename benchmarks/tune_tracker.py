@@ -21,15 +21,16 @@ import numpy as np
 
 from stnet.commands.eval import load_sources, select_views
 from stnet.evaluate import ground_truth, run_method, score
-from stnet.model import load_model
+from stnet.model import STNet, load_model
 from stnet.tracker import TrackerConfig
 
 REFERENCE = "csrt-alone"
 """The name of OpenCV's CSRT baseline in the table (a variant may use the observer "csrt")."""
 
 
-def parse_variant(text: str) -> tuple[str, TrackerConfig]:
-    """NAME=FIELD:VALUE,... -> (NAME, TrackerConfig with those fields); values are read as the field's type."""
+def parse_variant(text: str, model: STNet) -> tuple[str, TrackerConfig]:
+    """NAME=FIELD:VALUE,... -> (NAME, `TrackerConfig.for_model(model)` with those fields); values are read
+    as the field's type."""
     name, _, body = text.partition("=")
     fields = {f.name: f for f in dataclasses.fields(TrackerConfig)}
     changes: dict = {}
@@ -39,7 +40,7 @@ def parse_variant(text: str) -> tuple[str, TrackerConfig]:
             raise SystemExit(f"--variant {text}: no TrackerConfig field {key!r}; fields: {', '.join(fields)}")
         default = getattr(TrackerConfig(), key)
         changes[key] = type(default)(value) if isinstance(default, (int, float)) else value
-    return name, TrackerConfig(**changes)
+    return name, TrackerConfig.for_model(model, **changes)
 
 
 def main() -> None:
@@ -48,10 +49,12 @@ def main() -> None:
     p.add_argument("--variant", action="append", default=[], help="NAME=FIELD:VALUE,... (repeatable)")
     p.add_argument("--cameras", help="comma-separated cameras (default: all)")
     p.add_argument("--no-csrt", action="store_true", help="leave out the CSRT reference")
+    p.add_argument("--weights", help="checkpoint (default: the shipped weights); variants start from its calibrated "
+                                     "thresholds (TrackerConfig.for_model)")
     p.add_argument("--json", help="write every row to this file")
     args = p.parse_args()
-    variants = [parse_variant(v) for v in args.variant] or [("default", TrackerConfig())]
-    model = load_model(None)
+    model = load_model(args.weights)
+    variants = [parse_variant(v, model) for v in args.variant] or [("default", TrackerConfig.for_model(model))]
     views = select_views(load_sources(args.sources), args.cameras.split(",") if args.cameras else None, False)
     rows = []
     for seq, cam in views:

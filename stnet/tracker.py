@@ -333,17 +333,20 @@ class StreamingTracker:
         observer (None: keep it)."""
         if own is None and seen is None:
             tags.append("no-face")
-        restart = None
-        if state.observer is not None and own is not None and "bad-frame" not in tags:
-            peak = _centre(own)
-            if seen is not None and math.dist(peak, _centre(seen)) <= self.config.agreement * state.side:
-                uv = torch.tensor(_centre(seen), dtype=uv.dtype)
-            elif 0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height:  # not on the padding
-                restart = peak
+        if state.observer is None or "bad-frame" in tags:
+            return self._clamped(uv, tags), None
+        peak = None if own is None else _centre(own)
+        if peak is not None and not (0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height):
+            peak = None  # a peak on the crop's padding
+        if seen is not None and (peak is None or math.dist(peak, _centre(seen)) <= self.config.agreement * state.side):
+            return self._clamped(torch.tensor(_centre(seen), dtype=uv.dtype), tags), None
+        return self._clamped(uv, tags), peak
+
+    def _clamped(self, uv: Tensor, tags: list[str]) -> Tensor:
         clamped = self._clamp(uv)
         if not torch.equal(clamped, uv):
             tags.append("clamped")
-        return clamped, restart
+        return clamped
 
     def _finish(self, speaker: str, image: np.ndarray, uv: Tensor, face: ImageBox | None, maps: AcousticMaps,
                 quality: float, tags: list[str], gcc: Tensor, t: float, restart: tuple[float, float] | None,
