@@ -4,7 +4,11 @@ Same run, same inputs (the AV16.3 rig, cam1, seq24's depths, 16 mics / 120 pairs
 source at 20 dB SNR). Prints a markdown table; times are the median (and best) of repeated runs on this
 machine's CPU threads.
 
-    python -m benchmarks.bench_acoustics [--frames N] [--plain-frames N] [--threads N]
+    python -m benchmarks.bench_acoustics [--frames N] [--plain-frames N] [--threads N] [--baseline REV]
+        [--rounds N] [--vggcf-only]
+
+The last table times vgGCF beside the code of an earlier commit (a temporary git worktree), each in fresh
+processes, alternated.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from avgeom import (
     vggcf,
 )
 from avgeom.roomsim import simulate
+from benchmarks._baseline import BASELINE, checkout_of, load_average, run_snippet
 from benchmarks._timing import run_times
 from tests._reference import (
     plain_backproject,
@@ -68,14 +73,61 @@ def plain_stgcf_frame(history: list[np.ndarray], cam, uv: np.ndarray, depths: np
     return t, k, best
 
 
+VGGCF_CHILD = r"""
+import json
+import torch
+if THREADS:
+    torch.set_num_threads(THREADS)
+import avgeom
+from avgeom import AcousticSetup, Framing, vggcf
+from avgeom.roomsim import simulate
+from benchmarks._timing import run_times
+import numpy as np
+rig = avgeom.load_rig("av16.3")
+cam, depths, setup = rig.cameras["cam1"], rig.depths("seq24", "cam1"), AcousticSetup.from_rig(rig)
+source = cam.backproject(np.array([200.0, 120.0]), np.float64(2.55))
+x = simulate(np.random.default_rng(0).standard_normal(16000), source, rig.mics.positions.numpy(), rig.fs, snr_db=20,
+             seed=0)
+window = setup.gcc(Framing.from_seconds(rig.fs).frames(torch.from_numpy(x))[-15:].float())
+times = run_times(lambda: vggcf(window, cam, setup, depths, FACE, SEARCH), 100, 5)
+print(json.dumps({"median_ms": 1e3 * float(np.median(times)), "best_ms": 1e3 * min(times)}))
+""".replace("FACE", repr(FACE)).replace("SEARCH", repr(SEARCH))
+
+
+def vggcf_beside_baseline(revision: str, rounds: int, threads: int | None) -> None:
+    """vgGCF of one tracker frame, this checkout and `revision` in fresh processes, alternated."""
+    child = VGGCF_CHILD.replace("THREADS", str(threads or 0))
+    loads = [load_average()]
+    ours, base = [], []
+    with checkout_of(revision) as tree:
+        for _ in range(rounds):
+            ours.append(run_snippet(child))
+            base.append(run_snippet(child, tree))
+    loads.append(load_average())
+    print(f"\nvgGCF beside the baseline ({rounds} fresh processes each, alternated, 100 calls each; load average "
+          f"{loads[0]} before, {loads[1]} after):\n")
+    print("| vgGCF, one tracker frame | median of medians (ms) | best (ms) |")
+    print("|---|---|---|")
+    for name, runs in (("avgeom", ours), (f"baseline {revision}", base)):
+        print(f"| {name} | {median(r['median_ms'] for r in runs):.2f} | {min(r['best_ms'] for r in runs):.2f} |")
+    ratio = median(r["median_ms"] for r in base) / median(r["median_ms"] for r in ours)
+    print(f"\nbaseline / avgeom = {ratio:.2f}x (medians); target ≤ 3 ms")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="video frames streamed through ours")
     parser.add_argument("--plain-frames", type=int, default=3, help="video frames through the plain version")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--baseline", default=BASELINE, help=f"git revision of the vgGCF baseline ({BASELINE})")
+    parser.add_argument("--rounds", type=int, default=3, help="fresh processes per side for the vgGCF baseline")
+    parser.add_argument("--vggcf-only", action="store_true", help="only the vgGCF table beside the baseline")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.vggcf_only:
+        vggcf_beside_baseline(args.baseline, args.rounds, args.threads)
+        return
 
     rig = avgeom.load_rig("av16.3")
     cam = rig.cameras["cam1"]
@@ -166,6 +218,7 @@ def main() -> None:
         print(f"| {name} | {med * 1e3:.2f} ms | {best * 1e3:.2f} ms |")
     print(f"\nbest of runs: stGCF frame {min(per_frame) * 1e3:.2f} ms, vgGCF {ours_vg[1] * 1e3:.2f} ms, "
           f"GCC-PHAT {ours_gcc[1] * 1e3:.3f} ms")
+    vggcf_beside_baseline(args.baseline, args.rounds, args.threads)
 
 
 if __name__ == "__main__":

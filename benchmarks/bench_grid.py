@@ -1,10 +1,10 @@
 """GCF over an outside grid: building `avgeom.PointGrid` for a 5 cm lattice of the AV16.3 source box
 (72 x 184 x 32 = 423,936 points, 120 pairs) and evaluating it, beside the code of an earlier commit (run
-from a temporary git worktree, in a fresh process, like ours) and pyroomacoustics' SRP-PHAT on the same
-points and signals. Prints a Markdown table; memory is the peak resident set of the process above what it
-held before building.
+from a temporary git worktree, in a fresh process, like ours, alternated with ours) and pyroomacoustics'
+SRP-PHAT on the same points and signals. Prints a Markdown table with the load average; memory is the
+peak resident set of the process above what it held before building.
 
-    .venv/bin/python -m benchmarks.bench_grid [--baseline REV] [--pra-points N]
+    .venv/bin/python -m benchmarks.bench_grid [--baseline REV] [--repeat N] [--pra-points N]
 
 pyroomacoustics evaluates its steered response point by point in Python, so it runs on the first N
 points of the same lattice (default 2,000) and its time is scaled to the whole grid (stated as such).
@@ -13,18 +13,14 @@ points of the same lattice (default 2,000) and its time is scaled to the whole g
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from benchmarks._baseline import BASELINE, checkout_of, load_average, run_snippet
+
 STEP = 0.05
 
 CHILD = r"""
@@ -62,21 +58,9 @@ print(json.dumps({"build_s": build, "evaluate_s": evaluate, "memory_gb": (peak -
 """.replace("STEP", repr(STEP))
 
 
-BYPASS_EDITABLE = (
-    "import sys\n"  # import the baseline's avgeom from PYTHONPATH, not the editable install's finder
-    "sys.meta_path[:] = [f for f in sys.meta_path if '__editable__' not in getattr(f, '__module__', '')]\n")
-
-
 def run_child(checkout: Path | None = None) -> dict:
     """Build and evaluate in a fresh process: the installed avgeom, or that of `checkout`."""
-    env, code = dict(os.environ), CHILD
-    if checkout is not None:
-        env["PYTHONPATH"] = str(checkout)
-        code = BYPASS_EDITABLE + CHILD + f"assert avgeom.__file__.startswith({str(checkout)!r})\n"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=checkout or REPO)
-    if out.returncode != 0:
-        raise RuntimeError(f"benchmark process for {checkout or 'this checkout'} failed:\n{out.stderr}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_snippet(CHILD, checkout)
 
 
 def pyroomacoustics_seconds(n_points: int) -> tuple[float, int]:
@@ -107,33 +91,40 @@ def pyroomacoustics_seconds(n_points: int) -> tuple[float, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--baseline", default="1591f67", help="git revision of the baseline (default: before issue 11)")
+    ap.add_argument("--baseline", default=BASELINE, help=f"git revision of the baseline (default {BASELINE})")
+    ap.add_argument("--repeat", type=int, default=3, help="fresh processes for each side, alternated (default 3)")
     ap.add_argument("--pra-points", type=int, default=2000)
     args = ap.parse_args()
-    ours = run_child()
-    with tempfile.TemporaryDirectory() as tmp:
-        tree = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), args.baseline],
-                       check=True, capture_output=True)
-        if not (tree / "avgeom" / "calib").exists():  # installed as avgeom.calib; a plain checkout has calib/
-            (tree / "avgeom" / "calib").symlink_to(tree / "calib", target_is_directory=True)
-        try:
-            base = run_child(tree)
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=True)
+    loads = [load_average()]
+    ours, base = [], []
+    with checkout_of(args.baseline) as tree:
+        for _ in range(args.repeat):
+            ours.append(run_child())
+            base.append(run_child(tree))
+    loads.append(load_average())
     pra_s, n = pyroomacoustics_seconds(args.pra_points)
-    pra_full = pra_s / n * ours["points"]
-    print(f"5 cm lattice of the AV16.3 source box: {ours['points']:,} points, 120 pairs; GCF of 15 frames")
-    print("| | build (s) | memory (GB) | look-ups | evaluate 15 frames (s) |")
-    print("|---|---|---|---|---|")
-    print(f"| avgeom | {ours['build_s']:.2f} | {ours['memory_gb']:.2f} | {ours['nnz']:,} | {ours['evaluate_s']:.2f} |")
-    print(f"| baseline {args.baseline} | {base['build_s']:.2f} | {base['memory_gb']:.2f} | {base['nnz']:,} | "
-          f"{base['evaluate_s']:.2f} |")
-    print(f"| pyroomacoustics SRP-PHAT | - | - | - | {pra_full:.0f} (scaled from {n:,} points: {pra_s:.2f} s) |")
-    print(f"\nbuild: baseline / avgeom = {base['build_s'] / ours['build_s']:.1f}x; memory "
-          f"{base['memory_gb'] / max(ours['memory_gb'], 1e-9):.1f}x less; pyroomacoustics / avgeom "
-          f"(build + evaluate) = {pra_full / (ours['build_s'] + ours['evaluate_s']):.0f}x; same GCF: "
-          f"{abs(base['checksum'] - ours['checksum']) <= 1e-6 * abs(base['checksum'])}")
+    points = ours[0]["points"]
+    pra_full = pra_s / n * points
+
+    def stats(runs: list[dict], key: str) -> tuple[float, float]:
+        values = sorted(r[key] for r in runs)
+        return values[0], values[len(values) // 2]
+
+    print(f"5 cm lattice of the AV16.3 source box: {points:,} points, 120 pairs; GCF of 15 frames; "
+          f"{args.repeat} fresh processes per row, alternated; load average {loads[0]} before, {loads[1]} after")
+    print("| | build, best (s) | build, median (s) | memory (GB) | look-ups | evaluate 15 frames, best (s) |")
+    print("|---|---|---|---|---|---|")
+    for name, runs in (("avgeom", ours), (f"baseline {args.baseline}", base)):
+        (b_min, b_med), (e_min, _), (m_min, _) = (stats(runs, k) for k in ("build_s", "evaluate_s", "memory_gb"))
+        print(f"| {name} | {b_min:.2f} | {b_med:.2f} | {m_min:.2f} | {runs[0]['nnz']:,} | {e_min:.2f} |")
+    print(f"| pyroomacoustics SRP-PHAT | - | - | - | - | {pra_full:.0f} (scaled from {n:,} points: {pra_s:.2f} s) |")
+    best, base_best = stats(ours, "build_s")[0], stats(base, "build_s")[0]
+    print(f"\nbuild: baseline / avgeom = {base_best / best:.2f}x (best), "
+          f"{stats(base, 'build_s')[1] / stats(ours, 'build_s')[1]:.2f}x (median); memory "
+          f"{stats(base, 'memory_gb')[0] / max(stats(ours, 'memory_gb')[0], 1e-9):.1f}x less; "
+          f"pyroomacoustics / avgeom (build + evaluate, best) = "
+          f"{pra_full / (best + stats(ours, 'evaluate_s')[0]):.0f}x; same GCF: "
+          f"{all(abs(b['checksum'] - o['checksum']) <= 1e-6 * abs(b['checksum']) for o, b in zip(ours, base))}")
 
 
 if __name__ == "__main__":
