@@ -4,7 +4,7 @@ they must, determinism per (seed, epoch, index), validation untouched, resume, b
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +13,7 @@ import pytest
 import torch
 from torch.utils.data import Dataset, Subset
 
+from stnet.model import read_checkpoint
 from stnet.training import (
     DEFAULTS,
     AugmentConfig,
@@ -203,12 +204,12 @@ def test_resume_with_augmentation_equals_an_uninterrupted_run(samples: SampleSet
     train_idx, val_idx = split(samples, "random", 0.25, seed=1)
     data = (AugmentedSet(Subset(samples, train_idx), AugmentConfig(), TINY.template_context, seed=1),
             Subset(samples, val_idx))
-    settings = DEFAULTS["stnet"].__class__(**{**DEFAULTS["stnet"].__dict__, **FAST})
+    settings = replace(DEFAULTS["gcfnet"], **FAST)  # the cheapest stage: the loop is the same for all
 
-    def stage(out: Path, epochs: int, resume: bool = False, init_seed: int = 1) -> torch.nn.Module:
+    def stage(out: Path, epochs: int, resume: bool = False, init_seed: int = 1, sets: tuple = data) -> torch.nn.Module:
         seed_everything(init_seed)
-        task = build_task("stnet", TINY, settings)
-        train_stage("stnet", task, *data, out, replace(settings, epochs=epochs), seed=1, resume=resume, progress=False)
+        task = build_task("gcfnet", TINY, settings)
+        train_stage("gcfnet", task, *sets, out, replace(settings, epochs=epochs), seed=1, resume=resume, progress=False)
         return task
 
     whole = stage(tmp_path / "a", 2).state_dict()
@@ -216,9 +217,18 @@ def test_resume_with_augmentation_equals_an_uninterrupted_run(samples: SampleSet
     resumed = stage(tmp_path / "b", 2, resume=True, init_seed=99).state_dict()
     assert all(torch.equal(whole[k], resumed[k]) for k in whole)
     assert [r["epoch"] for r in json.loads((tmp_path / "b" / "log.json").read_text())] == [1, 2]
+    plain = stage(tmp_path / "c", 2, sets=(data[0].dataset, data[1])).state_dict()
+    assert any(not torch.equal(whole[k], plain[k]) for k in whole)  # the augmented samples were trained on
 
 
 def test_pipeline_augments_training_samples_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    scene = MovingFaceSequence("aug-c", frames=8)
+    summary = train(["gcfnet"], [scene], TINY, tmp_path / "run", progress=False, augment=AugmentConfig(),
+                    settings={"epochs": 1, "batch": 2})
+    header, _ = read_checkpoint(tmp_path / "run" / "gcfnet" / "best.safetensors")
+    stored = json.loads((tmp_path / "run" / "train.json").read_text())["augment"]
+    assert header["metadata"]["augment"] == stored == json.loads(json.dumps(asdict(AugmentConfig())))
+    assert summary["augment"] == asdict(AugmentConfig())
     seen = {}
 
     def fake_stage(stage: str, task: object, train_set: Dataset, val_set: Dataset, out: Path, settings: object,
@@ -227,15 +237,14 @@ def test_pipeline_augments_training_samples_only(tmp_path: Path, monkeypatch: py
         return {}
 
     monkeypatch.setattr(pipeline_module, "train_stage", fake_stage)
-    summary = train(["gcfnet"], [MovingFaceSequence("aug-c", frames=8)], TINY, tmp_path / "run", progress=False,
-                    augment=AugmentConfig(), settings={"epochs": 1})
+    train(["gcfnet"], [scene], TINY, tmp_path / "run", progress=False, augment=AugmentConfig())
     train_set, val_set, metadata = seen["gcfnet"]
     assert isinstance(train_set, AugmentedSet) and isinstance(val_set, Subset)
     raw = val_set.dataset
     assert isinstance(raw, SampleSet) and all(
         torch.equal(val_set[i]["crop"], raw[j]["crop"]) for i, j in enumerate(val_set.indices))
-    assert summary["augment"] == metadata["augment"] and summary["augment"]["shift_max"] == 24.0
-    train(["gcfnet"], [MovingFaceSequence("aug-c", frames=8)], TINY, tmp_path / "run", progress=False)
+    assert metadata["augment"] == summary["augment"]
+    train(["gcfnet"], [scene], TINY, tmp_path / "run", progress=False)
     assert isinstance(seen["gcfnet"][0], Subset) and seen["gcfnet"][2]["augment"] is None  # off by default
 
 

@@ -52,13 +52,14 @@ from ..fields import real_field
 from ..sim.render import line_kernel, unit_noise
 from .samples import enlarged_box
 
-_STREAM = zlib.crc32(b"augment")
+_STREAM = zlib.crc32(b"augment")  # keeps these draws apart from other users of (seed, epoch, index)
+_OPERATIONS = 8  # random streams per sample: one per operation of `augment_sample`
 _LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+# Allowed values of the fields: (low, high) ranges (also checked low <= high), other pairs, and numbers.
 _RANGES: dict[str, tuple[float, float]] = {
     "dark_gain": (0.0, 1.0), "blur_sigma": (0.0, 20.0), "motion_length": (1.0, 120.0),
     "occlusion_side": (0.0, 0.95), "distractor_scale": (0.25, 4.0)}
 _PAIRS: dict[str, tuple[float, float]] = {"dark_noise": (0.0, 50.0)}
-"""Fields that are (low, high) pairs (checked low <= high) with their bounds, and other pairs."""
 _BOUNDS: dict[str, tuple[float, float, str]] = {
     "shift_max": (0.0, 120.0, "[]"), "scale_max": (1.0, 4.0, "[]"), "template_scale_max": (1.0, 2.0, "[]"),
     "template_shift_max": (0.0, 32.0, "[]"), "brightness": (0.0, 1.0, "[)"), "contrast": (0.0, 1.0, "[)"),
@@ -159,7 +160,7 @@ def augment_sample(item: dict[str, Any], config: AugmentConfig, template_context
     Each operation draws from its own child of `rng`, so changing one probability leaves the others'
     draws as they were."""
     c = config
-    streams = iter(rng.spawn(8))
+    streams = iter(rng.spawn(_OPERATIONS))
     crop = np.ascontiguousarray(item["crop"].permute(1, 2, 0).numpy())
     source = np.ascontiguousarray(item["template"].permute(1, 2, 0).numpy())
     gcf = item["gcf"].numpy() if "gcf" in item else None
