@@ -9,7 +9,8 @@ scenario's own, byte for byte.
 
 Most conditions act in one window in the second half of the scene (after a clean stretch, so that a
 tracker has something to lose); the light, shake, blur and board windows fall where the target moves
-(a tracker blind to a still target loses nothing); `reverb` holds throughout. Window sizes are module constants below.
+(a tracker blind to a still target loses nothing); the look-alike's long visit starts after the first
+quarter; `reverb` holds throughout. Window sizes are module constants below.
 """
 
 from __future__ import annotations
