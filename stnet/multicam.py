@@ -8,8 +8,9 @@ reference camera's frame times (the first camera given), per speaker:
    3D point (`Estimate` x, y, z: the audio's depth along that camera's ray) linearly interpolated
    between its two nearest frames; quality and state of the nearest frame.
 2. **Reliability.** A camera is dropped for the frame when its quality q is below `min_quality`, its
-   state carries a tag of `drop_tags` (no face seen, clamped at the image edge: out of view, unreadable
-   frame), or (consensus) its image position is farther than `gate_px` from the projection of the
+   state carries a tag of `drop_tags` (clamped at the image edge: out of view; unreadable frame; not
+   `no-face`: with the shipped weights' calibrated θv a walker's frames are mostly `no-face` while their
+   fused estimate holds), or (consensus) its image position is farther than `gate_px` from the projection of the
    point all kept cameras triangulate (the farthest is dropped and the rest triangulated again while
    two or more remain).
 3. **Triangulation of the head.** The cameras track the face-box centre, the centre of the head. Its
@@ -83,7 +84,7 @@ class FusionConfig:
     quality_weights: bool = True
     sigma_audio: float = 0.3
     min_quality: float = 0.5
-    drop_tags: tuple[str, ...] = ("no-face", "clamped", "bad-frame")
+    drop_tags: tuple[str, ...] = ("clamped", "bad-frame")
     gate_px: float = 10.0
     max_gap_s: float = 0.1
     kalman: KalmanNoise = FUSED_KALMAN

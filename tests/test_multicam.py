@@ -98,7 +98,7 @@ def scene(rig):
         if name == "cam2":
             uv[20:35, 0] += 60
         if name == "cam3":
-            state[5:10] = ["no-face"] * 5
+            state[5:10] = ["clamped"] * 5
         xyz = _mouth(t, config) + rng.normal(0, 0.03, (n, 3))
         tracks[name] = [Track("person1", np.arange(n), t, uv, xyz, np.full(n, 0.95), state)]
     return tracks, times, fuse(tracks, rig, times, config)

@@ -213,7 +213,7 @@ def write_outputs(sequence: Sequence, cam: str, tracks: list[Track], out: Path, 
     evaluated = ground_truth(sequence, cam)  # the face-box centres the metrics use
     scored = {p: evaluated.uv[:, k] for k, p in enumerate(evaluated.persons)}
     title = f"{sequence.name} {cam}"
-    start = int(min(t.frames[0] for t in tracks))
+    start = int(min((t.frames[0] for t in tracks if len(t.frames)), default=0))
     shown = next((img for img in readable_frames(sequence, cam, range(start, sequence.num_frames(cam)))
                   if img is not None), None)  # the first readable frame from the tracks' start
     files.append(plot_tracks(grey_frame(sequence, cam) if shown is None else shown, tracks, sequence.rig, cam,
