@@ -39,7 +39,12 @@ def parse_variant(text: str, model: STNet) -> tuple[str, TrackerConfig]:
         if key not in fields:
             raise SystemExit(f"--variant {text}: no TrackerConfig field {key!r}; fields: {', '.join(fields)}")
         default = getattr(TrackerConfig(), key)
-        changes[key] = type(default)(value) if isinstance(default, (int, float)) else value
+        if isinstance(default, bool):
+            if value not in ("true", "false"):
+                raise SystemExit(f"--variant {text}: {key} takes true or false, got {value!r}")
+            changes[key] = value == "true"
+        else:
+            changes[key] = type(default)(value) if isinstance(default, (int, float)) else value
     return name, TrackerConfig.for_model(model, **changes)
 
 

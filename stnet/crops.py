@@ -19,6 +19,11 @@ ImageBox = tuple[float, float, float, float]
 """A box in an image, (x, y, w, h) pixels: top-left corner (0-based), width, height."""
 
 
+def box_centre(box: ImageBox) -> tuple[float, float]:
+    """The centre (u, v) px of `box` (x, y, w, h)."""
+    return box[0] + box[2] / 2, box[1] + box[3] / 2
+
+
 def crop_origin(centre: tuple[float, float], size: int) -> tuple[int, int]:
     """Integer top-left (x, y) of the `size` crop centred on `centre` (u, v) pixels."""
     u, v = centre

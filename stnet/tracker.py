@@ -37,7 +37,7 @@ from tqdm import tqdm
 from avgeom import VGGCF, AcousticMaps, AcousticSetup, GCCStream, Rig, Selection, vggcf
 from avgeom.framing import Framing
 
-from .crops import ImageBox, search_crop, template
+from .crops import ImageBox, box_centre, search_crop, template
 from .data import AudioSource, Sequence, default_depths
 from .depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
 from .kalman import TRAINED, KalmanNoise
@@ -322,7 +322,7 @@ class StreamingTracker:
         if box is not None:
             state.size = (box[2], box[3])
             if not state.coasting:  # a coasting speaker's crop stays on its motion, not on the one it met
-                state.centre = _centre(box)
+                state.centre = box_centre(box)
         return box
 
     # --- one speaker's result ----------------------------------------------------------------------------
@@ -335,12 +335,13 @@ class StreamingTracker:
             tags.append("no-face")
         if state.observer is None or "bad-frame" in tags:
             return self._clamped(uv, tags), None
-        peak = None if own is None else _centre(own)
+        peak = None if own is None else box_centre(own)
         if peak is not None and not (0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height):
             peak = None  # a peak on the crop's padding
-        if seen is not None and (peak is None or math.dist(peak, _centre(seen)) <= self.config.agreement * state.side):
-            return self._clamped(torch.tensor(_centre(seen), dtype=uv.dtype), tags), None
-        return self._clamped(uv, tags), peak
+        gate = self.config.agreement * state.side
+        if seen is None or (peak is not None and math.dist(peak, box_centre(seen)) > gate):
+            return self._clamped(uv, tags), peak  # the fused position; restart the observer at the peak
+        return self._clamped(torch.tensor(box_centre(seen), dtype=uv.dtype), tags), None
 
     def _clamped(self, uv: Tensor, tags: list[str]) -> Tensor:
         clamped = self._clamp(uv)
@@ -363,7 +364,7 @@ class StreamingTracker:
         elif action == "reset":
             state.template = state.initial
             if face is not None:
-                state.centre = (face[0] + face[2] / 2, face[1] + face[3] / 2)
+                state.centre = box_centre(face)
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
         if restart is not None and state.observer is not None:
@@ -455,10 +456,6 @@ def _inference(model: STNet) -> Any:
     """`STNet.inference` if the model was switched back to training mode, else only ``torch.inference_mode``
     (switching modes walks every submodule: about 1 ms a frame)."""
     return model.inference() if model.training else torch.inference_mode()
-
-
-def _centre(box: ImageBox) -> tuple[float, float]:
-    return box[0] + box[2] / 2, box[1] + box[3] / 2
 
 
 def _face(observation: Any, origin: Tensor) -> ImageBox | None:

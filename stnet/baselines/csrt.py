@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from ..crops import ImageBox
+from ..crops import ImageBox, box_centre
 from ..observers import CSRTObserver
 from ..tracks import Track
 
@@ -29,7 +29,7 @@ def track_csrt(frames: Iterable[np.ndarray], times: np.ndarray, init_box: ImageB
         else:
             box = tracker.observe(frame)
             if box is not None:
-                centre, state = (box[0] + box[2] / 2, box[1] + box[3] / 2), "track"
+                centre, state = box_centre(box), "track"
             else:
                 state = "lost"
         uv.append(centre)
