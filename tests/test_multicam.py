@@ -203,3 +203,11 @@ def test_eval_fuse_adds_fused_rows_and_axis_errors(tmp_path, simulated, capsys):
         assert max(r["mae_x_m"], r["mae_y_m"], r["mae_z_m"]) <= r["mae_3d_m"] + 1e-9
     assert "mae_x_m" in doc["units"] and "stnet-fused" in doc["methods"]
     assert "### 3D error per axis (m)" in (out / "results.md").read_text()
+
+
+@pytest.mark.parametrize("name", ["../cam1", ".hidden", "a/b"])
+def test_track_cameras_refuses_names_that_would_leave_the_output_folder(tmp_path, name, capsys):
+    out = tmp_path / "out"
+    assert main(["track", str(tmp_path), "--cameras", f"cam1,{name}", "--out", str(out)]) == 2
+    assert "--cameras: expected a plain file or folder name" in capsys.readouterr().err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []

@@ -14,7 +14,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ..atomic import staged_files
+from ..atomic import plain_name, staged_files
 from ..crops import ImageBox
 from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
 from ..evaluate import ground_truth
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> dict:
 
 def run_cameras(args: argparse.Namespace) -> dict:
     """`stnet track SEQ --cameras cam1,cam2,...`: every camera tracked, then fused (`stnet.multicam`)."""
-    cameras = [c for c in args.cameras.split(",") if c]
+    cameras = [plain_name(c, "--cameras") for c in args.cameras.split(",") if c]  # each names a folder in --out
     if args.init:
         raise ValueError("--init: initial boxes are per camera; with --cameras each camera starts from the ground "
                          "truth's first face boxes")
