@@ -59,7 +59,7 @@ from .model import STNet
 from .schema import CLOCK, PIXELS, WORLD
 from .strict_json import to_json
 from .tracker import TrackerConfig, track_sequence
-from .tracks import Track
+from .tracks import Track, csv_cell
 
 FUSED_KALMAN = KalmanNoise(accel=0.1, restart_m=0.5)
 """The fused filter's noise levels (only accel, init_speed, max_speed and restart_m are used: the
@@ -455,8 +455,8 @@ def write_fused_csv(result: FusedTracks, path: str | Path) -> Path:
         w.writerow(FUSED_COLUMNS)
         for t in result.tracks:
             for i in range(len(t.frames)):
-                w.writerow([int(t.frames[i]), f"{t.times[i]:.4f}", t.speaker, *map(_cell, t.xyz[i]), t.cameras[i],
-                            t.state[i], _cell(t.residual_px[i])])
+                w.writerow([int(t.frames[i]), f"{t.times[i]:.4f}", t.speaker, *map(csv_cell, t.xyz[i]), t.cameras[i],
+                            t.state[i], csv_cell(t.residual_px[i])])
     schema = {"description": f"{path.name}: the fused 3D track of each speaker, one row per frame of the reference "
                              f"camera {result.reference}",
               "fields": [{"name": n, "type": ty, **({"unit": u} if u else {}), "description": d}
@@ -481,10 +481,6 @@ def write_fused_json(result: FusedTracks, path: str | Path, **meta: object) -> P
          "uv": {name: {"frames": ts[t.speaker].frames, "uv": ts[t.speaker].uv} for name, ts in per.items()
                 if t.speaker in ts}} for t in result.tracks]}
     return write_text(path, to_json(doc) + "\n")
-
-
-def _cell(v: float) -> str:
-    return "" if not math.isfinite(v) else f"{v:.6g}"
 
 
 __all__ = ["FUSED_KALMAN", "FusedTrack", "FusedTracks", "FusionConfig", "MultiCameraResult", "Ray", "fuse",

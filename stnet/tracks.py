@@ -54,7 +54,8 @@ class Track:
             raise ValueError(f"Track.state: expected {n} entries, got {len(self.state)}")
 
 
-def _cell(v: float) -> str:
+def csv_cell(v: float) -> str:
+    """A number as a CSV cell: 6 significant digits, empty where it does not exist (NaN, inf)."""
     return "" if not math.isfinite(v) else f"{v:.6g}"
 
 
@@ -65,8 +66,8 @@ def write_csv(tracks: Iterable[Track], path: str | Path) -> Path:
         w.writerow(COLUMNS)
         for tr in tracks:
             for i in range(len(tr.frames)):
-                w.writerow([int(tr.frames[i]), f"{tr.times[i]:.4f}", tr.speaker, *map(_cell, tr.uv[i]),
-                            *map(_cell, tr.xyz[i]), _cell(tr.quality[i]), tr.state[i]])
+                w.writerow([int(tr.frames[i]), f"{tr.times[i]:.4f}", tr.speaker, *map(csv_cell, tr.uv[i]),
+                            *map(csv_cell, tr.xyz[i]), csv_cell(tr.quality[i]), tr.state[i]])
     return path
 
 
