@@ -24,8 +24,9 @@ from .mics import checked_pairs
 SPEED_OF_SOUND = 340.0
 """Speed of sound in m/s, the paper's value; every function takes `c` as a parameter."""
 
-_CHUNK = 1 << 16
-"""Points per block when building a lag table: its (points, pairs) float64 buffer is 63 MB for 120 pairs."""
+_CHUNK = 1 << 13
+"""Points per block when building a lag table: its (points, pairs) float64 buffer, 8 MB for 120 pairs, stays
+in cache (blocks of 65,536 points took twice as long on the 5 cm AV16.3 lattice, `benchmarks/bench_grid.py`)."""
 
 
 @overload
@@ -165,8 +166,7 @@ def rounded_path_differences(points: torch.Tensor, mics: torch.Tensor, pairs: to
                              offset: torch.Tensor | None = None, dtype: torch.dtype = torch.int64,
                              incidence: torch.Tensor | None = None) -> torch.Tensor:
     """rint(`path_differences`) as integers (..., P) of `dtype` (the caller makes sure they fit), the same
-    arithmetic in blocks of points through one reused buffer (few, large operations: with another job on
-    the cores, each parallel operation can stall, so many small blocks cost more than they save).
+    arithmetic in blocks of `_CHUNK` points through one reused buffer.
     `incidence` is the pairs' `incidence_matrix` if the caller keeps one."""
     flat = points.reshape(-1, 3)
     out = torch.empty(flat.shape[0], pairs.shape[0], dtype=dtype, device=points.device)

@@ -4,8 +4,8 @@ For each condition, one scene of it (the `av16.3-sim:robust` test scene of that 
 --seed-offset moves the seed) is simulated (cached under --out), and the baseline of the modality runs
 on every camera: OpenCV's CSRT for vision conditions, the audio-only stGCF peak (`ao`) for audio ones.
 The error on the target (person1) in every frame with ground truth is pooled inside its labelled frames
-(phases "on" and "after") and outside every label of that modality; `reverb`, which holds throughout,
-is compared with the same scene without it. In a preset's scene (`meeting`) each of its conditions is
+(phases "on" and "after") and outside every label of that modality (`reverb` labels the frames where the
+target faces away from the arrays). In a preset's scene (`meeting`) each of its conditions is
 measured inside its own labels against the frames without labels of its modality. Targets (issue):
 CSRT's MAE inside >= 3x outside or its ACC 30 points lower; the stGCF's MAE inside >= 2x outside.
 Prints a table; --json writes the rows.
@@ -70,11 +70,6 @@ def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cam
     if not folder.is_dir():
         simulate(scenario, seed, out, duration, name=folder.name, conditions=[scene or name], progress=False,
                  cameras=cameras)
-    twin = None
-    if name == "reverb" and scene is None:
-        twin = out / scene_name(scenario, seed)
-        if not twin.is_dir():
-            simulate(scenario, seed, out, duration, progress=False, cameras=cameras)
     labels = read_conditions(folder)
     seq = read_av163_sequence(folder)
     inside, outside = ([], [], []), ([], [], [])
@@ -85,16 +80,9 @@ def measure(name: str, scenario: str, seed: int, duration: float, out: Path, cam
         f = len(err)
         mine = np.stack([labels.mask(cam, name, p, f) for p in persons], 1)
         other = np.stack([labels.any_mask(cam, p, f, condition.modality) for p in persons], 1)
-        if twin is None:
-            for bucket, mask in ((inside, mine), (outside, ~other)):
-                bucket[0].append(err[mask])
-                bucket[1].append(half[mask])
-        else:
-            inside[0].append(err.ravel())
-            inside[1].append(half.ravel())
-            persons2, err2, half2 = errors(read_av163_sequence(twin), cam, method)
-            outside[0].append(err2[:, persons2.index(TARGET)])
-            outside[1].append(half2[:, persons2.index(TARGET)])
+        for bucket, mask in ((inside, mine), (outside, ~other)):
+            bucket[0].append(err[mask])
+            bucket[1].append(half[mask])
     where = f"{scenario}/{seed}" + (f" {scene}" if scene else "")
     row = {"condition": name, "modality": condition.modality, "scene": where, "method": method}
     for key, (e, h, _) in (("in", inside), ("out", outside)):
@@ -130,7 +118,7 @@ def main() -> int:
         if label in CONDITIONS:  # one condition; a preset: each of its conditions that has an outside
             jobs += [(label, scenario, seed, duration, None)] if label in wanted else []
         elif label in wanted or not args.conditions:
-            jobs += [(c, scenario, seed, duration, label) for c in condition_names(label) if c != "reverb"]
+            jobs += [(c, scenario, seed, duration, label) for c in condition_names(label)]
     for name, scenario, seed, duration, scene in jobs:
         start = time.perf_counter()
         r = measure(name, args.scenario or scenario, seed + args.seed_offset, duration, args.out,

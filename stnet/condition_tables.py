@@ -10,7 +10,8 @@ each method, the view's ground truth is split in two and scored as the overall t
 
 Tables, one per condition and kind (SOT: one person; MOT: several), a row per method: MAE and ACC (SOT)
 or MAE, MOTA and IDS (MOT) inside and outside, averaged over the views that have the condition (IDS
-summed), and the ground-truth instances judged inside.
+summed), and the ground-truth instances judged inside; first a summary, a row per condition: each
+method's MAE inside, averaged over all the views that have the condition (SOT and MOT together).
 """
 
 from __future__ import annotations
@@ -78,9 +79,19 @@ def condition_tables(rows: Iterable[dict]) -> str:
     out = ["## Per condition", "",
            "Inside: the (frame, person) instances the condition affects (phases on and after); outside: the "
            "other instances of the same views. Mean over views (IDS: sum); instances: ground truth judged "
-           "inside, summed over views.", ""]
+           "inside, summed over views.", "", "MAE px inside, mean over every view with the condition (SOT and "
+           "MOT together):", "", "| condition | modality | views | " + " | ".join(methods) + " |",
+           "|---|---|---|" + "---|" * len(methods)]
     def mean(values: list) -> str:
         return _fmt(_mean(values))
+
+    for condition in sorted(dict.fromkeys(r["condition"] for r in rows)):
+        inside = [r for r in rows if r["condition"] == condition and r["window"] == "inside"]
+        views = len({(r["sequence"], r["camera"]) for r in inside})
+        cells = [mean([r["mae_px"] for r in inside if r["method"] == m]) for m in methods]
+        modality = inside[0]["modality"] if inside else "–"
+        out.append(f"| {condition} | {modality} | {views} | " + " | ".join(cells) + " |")
+    out.append("")
 
     kinds = (("SOT", lambda r: r["persons"] == 1, (("mae_px", "MAE px", mean), ("acc", "ACC %", mean))),
              ("MOT", lambda r: r["persons"] > 1,

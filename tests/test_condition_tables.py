@@ -65,6 +65,12 @@ def test_scores_inside_and_outside_the_windows(rig, tmp_path):
     md = condition_tables(rows)
     assert "### dark (vision), MOT: 1 views" in md
     assert "| m | 40.00 | 0.000 | -100.00 | 100.00 | 0 | 0 | 5 |" in md
+    # the summary: inside MAE per method, the mean over views (a second view of another method at 10 px)
+    other = [dict(r, sequence="b", method="n", mae_px=10.0 if r["window"] == "inside" else 3.0) for r in rows]
+    two = [dict(r, sequence="b", mae_px=20.0) for r in rows]
+    summary = condition_tables(rows + other + two).split("### ")[0]
+    assert "| condition | modality | views | m | n |" in summary
+    assert "| dark | vision | 2 | 30.00 | 10.00 |" in summary
 
 
 def test_labels_follow_a_view_of_the_frames(rig, tmp_path):
@@ -98,3 +104,23 @@ def test_eval_takes_folders_and_writes_condition_tables(dark_scene, tmp_path, ca
     capsys.readouterr()
     assert main(["eval", str(tmp_path / "nowhere"), "--methods", "pf", "--out", str(quick)]) == 2
     assert "neither a split name nor a folder" in capsys.readouterr().err
+
+    # --merge: the later file's row replaces the earlier one's for the same view and method, with its conditions
+    merged = tmp_path / "merged"
+    assert main(["eval", "--merge", str(out), str(quick / "results.json"), "--out", str(merged), "--json"]) == 0
+    full = loads_strict((out / "results.json").read_text())
+    doc = loads_strict((merged / "results.json").read_text())
+    by_method = {r["method"]: r for r in doc["rows"]}
+    assert len(doc["rows"]) == 2 and by_method["pf"] == row
+    assert by_method["csrt"] == next(r for r in full["rows"] if r["method"] == "csrt")
+    quick_conditions = loads_strict((quick / "results.json").read_text())["conditions"]
+    assert [c for c in doc["conditions"] if c["method"] == "pf"] == quick_conditions
+    assert [c for c in doc["conditions"] if c["method"] == "csrt"] == [
+        c for c in full["conditions"] if c["method"] == "csrt"]
+    assert "### dark (vision), SOT: 1 views" in (merged / "results.md").read_text()
+    capsys.readouterr()
+    (tmp_path / "notes.json").write_text('{"rows": 3}')
+    assert main(["eval", "--merge", str(tmp_path / "notes.json"), "--out", str(tmp_path / "m2")]) == 2
+    assert "notes.json holds no score rows" in capsys.readouterr().err and not (tmp_path / "m2").exists()
+    assert main(["eval", str(one), "--merge", str(out), "--out", str(tmp_path / "m3")]) == 2
+    assert "give no SOURCE" in capsys.readouterr().err

@@ -14,7 +14,7 @@ import soundfile as sf
 from stnet.data.av163 import read_av163_sequence
 from stnet.sim import SCENARIOS, SPLITS, make_scene, simulate
 from stnet.sim.activity import SILENT, SpeechActivity, conversation
-from stnet.sim.audio import Acoustics, diffuse_tail, room_model, simulate_audio, sub_sources
+from stnet.sim.audio import Acoustics, Talker, diffuse_tail, early_rirs, room_model, simulate_audio, sub_sources
 from stnet.sim.body import PARTS, body, mouth
 from stnet.sim.cli import add_simulate_parser, run_simulate
 from stnet.sim.geometry import ray_ellipsoid
@@ -308,6 +308,55 @@ def test_silent_person_adds_nothing(rig):
                           _talker(zero, np.array([1.0, 0.8, 0.4]), SILENT)], scene.room.lo, scene.room.hi,
                          mics, FS, Acoustics(), np.random.default_rng(5))
     np.testing.assert_array_equal(one, two)
+
+
+def test_directional_mouth_scales_each_path_by_its_pattern(rig):
+    """Anechoic: a mouth facing away reaches each microphone scaled by the cardioid-family gain
+    p + (1 - p) cos theta towards it, relative to one facing the arrays; p = 1 is the plain source."""
+    scene = make_scene("sot-sit", 1, 1.0, rig)
+    mics = rig.mics.positions.numpy()
+    model = room_model(scene.room.lo, scene.room.hi, mics, FS, Acoustics(rt60=0.0))
+    mouth_at = np.array([1.0, 0.3, 0.4])
+    towards = mics.mean(0) - mouth_at
+    towards /= np.linalg.norm(towards)
+    here = (mouth_at - scene.room.lo)[None]
+    p = 0.6
+    front, back = (early_rirs(model, here, f[None], p)[0] for f in (towards, -towards))
+    to_mic = (mics - mouth_at) / np.linalg.norm(mics - mouth_at, axis=1, keepdims=True)
+    gain_front, gain_back = p + (1 - p) * (to_mic @ towards), p - (1 - p) * (to_mic @ towards)
+    np.testing.assert_allclose(back, front * (gain_back / gain_front)[:, None], atol=1e-6 * np.abs(front).max())
+    plain = early_rirs(model, here)[0]
+    np.testing.assert_array_equal(early_rirs(model, here, towards[None], 1.0)[0], plain)
+    np.testing.assert_allclose(front, plain * gain_front[:, None], atol=1e-6 * np.abs(plain).max())
+
+
+def test_directivity_settings_and_tail_power():
+    """The tail carries the pattern's mean power over the sphere (quadrature over the polar angle);
+    bad settings name their field; omnidirectional talkers ignore a facing track, byte for byte."""
+    theta = np.linspace(0, np.pi, 20001)
+    for p in (0.5, 0.6, 0.8, 1.0):
+        g2 = (p + (1 - p) * np.cos(theta)) ** 2
+        mean_power = np.trapezoid(g2 * np.sin(theta), theta) / 2
+        assert Acoustics(directivity=p).tail_gain() == pytest.approx(np.sqrt(mean_power), rel=1e-6)
+    for bad in (0.3, 1.2, float("nan")):
+        with pytest.raises(ValueError, match="directivity"):
+            Acoustics(directivity=bad)
+    rng = np.random.default_rng(0)
+    dry = rng.standard_normal(FS).astype(np.float32) * 0.1
+    lo, hi = np.array([-1.8, -7.2, -0.75]), np.array([1.8, 2.1, 1.65])
+    mics = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.0, 0.2, 0.0]])
+    still = lambda t: np.tile([1.0, 0.3, 0.4], (len(t), 1))  # noqa: E731
+    spin = lambda t: np.stack([np.cos(3 * t), np.sin(3 * t), 0 * t], -1)  # noqa: E731
+    active = np.ones(FS, dtype=bool)
+    one = simulate_audio([Talker(dry, still, active)], lo, hi, mics, FS, Acoustics(), np.random.default_rng(1))
+    two = simulate_audio([Talker(dry, still, active, spin)], lo, hi, mics, FS, Acoustics(), np.random.default_rng(1))
+    np.testing.assert_array_equal(one, two)
+    with pytest.raises(ValueError, match="facing_at"):
+        simulate_audio([Talker(dry, still, active)], lo, hi, mics, FS, Acoustics(directivity=0.6), rng)
+    pieces = sub_sources(dry, FS, still, 0.05, 0.5, facing_at=spin, turn=np.radians(10))
+    faces = np.stack([q.facing for q in pieces])
+    assert np.degrees(np.arccos(np.clip(np.sum(faces[1:] * faces[:-1], 1), -1, 1))).max() <= 10 + 1e-6
+    assert len(pieces) > len(sub_sources(dry, FS, still, 0.05, 0.5)) + 10
 
 
 def test_moving_source_pieces_sum_to_the_signal():

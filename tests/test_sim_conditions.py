@@ -12,9 +12,9 @@ import pytest
 from stnet.data.files import DataFormatError
 from stnet.sim import make_scene, read_conditions, simulate
 from stnet.sim.audio import Acoustics
-from stnet.sim.body import body
+from stnet.sim.body import body, face_direction, mouth
 from stnet.sim.cli import add_simulate_parser, run_simulate
-from stnet.sim.conditions import CONDITIONS, apply_conditions, condition_labels
+from stnet.sim.conditions import AWAY_GAIN, CONDITIONS, MOUTH_DIRECTIVITY, apply_conditions, condition_labels
 from stnet.sim.effects import boxes_at, shake_rotation, turned_points
 from stnet.sim.labels import format_conditions, parse_conditions
 from stnet.sim.pipeline import VideoJob, _audio, _dry_speech
@@ -291,6 +291,12 @@ def test_target_falls_silent_while_another_talks(rig):
     assert runs.max() >= 2.0 * scene.fps
 
 
+def _facing_away(scene, t: np.ndarray) -> np.ndarray:
+    """(T,) the target faces away from the arrays' centroid by more than 90 degrees."""
+    b = body(scene.people[0], t, scene.room.floor_z)
+    return np.sum(face_direction(b) * (scene.rig.mics.positions.numpy().mean(0) - mouth(b)), 1) < 0
+
+
 def test_noise_and_reverb(rig):
     scene = make_scene("sot-sit", 12, 8.0, rig, conditions="noise,reverb")
     assert scene.effects.rt60 == 1.0
@@ -302,8 +308,17 @@ def test_noise_and_reverb(rig):
     inside = quiet & (t > start + 0.2) & (t < end - 0.2)
     outside = quiet & ((t < start - 0.2) | (t > end + 0.2))
     assert np.mean(audio[:, inside] ** 2) > 100 * np.mean(audio[:, outside] ** 2)
-    labels = _labelled(scene, ["cam2"])[2]
-    assert labels.mask("cam2", "reverb", "person1", 200).all()
+    assert scene.effects.directivity == MOUTH_DIRECTIVITY < 1
+    frames, _, labels = _labelled(scene, ["cam2"])
+    t = frames["cam2"] / scene.fps
+    b = body(scene.people[0], t, scene.room.floor_z)
+    towards = scene.rig.mics.positions.numpy().mean(0) - mouth(b)
+    cos = np.sum(face_direction(b) * towards, 1) / np.linalg.norm(towards, axis=1)
+    away = MOUTH_DIRECTIVITY + (1 - MOUTH_DIRECTIVITY) * cos <= AWAY_GAIN
+    np.testing.assert_array_equal(labels.mask("cam2", "reverb", "person1", len(t)), away)
+    plain = make_scene("sot-sit", 12, 8.0, rig)
+    assert not np.any(_facing_away(plain, t)), "seated at the table, the talker faces the arrays"
+    assert away.sum() >= 1.5 * scene.fps and t[away].min() >= 0.45 * scene.duration, "the turn, in the second half"
 
 
 # --- splits and the command line ---------------------------------------------------------------------------

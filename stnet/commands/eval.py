@@ -18,7 +18,7 @@ from ..model import STNet, load_model
 from ..protocols import PROTOCOLS, evaluate_protocol, open_protocol, protocol_tables
 from ..sim.pipeline import split_sequences
 from ..sim.splits import split_entries
-from ..strict_json import to_json
+from ..strict_json import loads_strict, to_json
 from ..tracker import TrackerConfig
 from .track import add_tracker_options, tracker_config
 
@@ -55,6 +55,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="with --protocol: comma-separated subset of its sequences (e.g. seq08,seq11)")
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
                    help="with --protocol: only the first N frames of each range (a quick check)")
+    p.add_argument("--merge", nargs="+", type=Path, default=None, metavar="RESULTS",
+                   help="run nothing: combine the rows of earlier results.json files (or folders holding one) "
+                        "into one results.md and results.json; a later file's rows replace an earlier one's for "
+                        "the same sequence, camera and method")
     p.add_argument("--out", type=Path, required=True, help="output folder for results.md and results.json")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(run=run)
@@ -62,7 +66,47 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     with staged_files(args.out, "--out") as out:  # --out checked first; a failure leaves no partial output
-        return _evaluate(args, out)
+        return _merge(args, out) if args.merge else _evaluate(args, out)
+
+
+def merged_results(files: list[Path]) -> tuple[list[dict], list[dict], list[Path]]:
+    """The score rows and per-condition rows of several results.json files (a folder stands for its
+    results.json), a later file's replacing an earlier one's for the same (sequence, camera, method);
+    with the files read."""
+    rows: dict[tuple, dict] = {}
+    conditions: dict[tuple, list[dict]] = {}
+    paths = []
+    for given in files:
+        path = given / "results.json" if given.is_dir() else given
+        try:
+            doc = loads_strict(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise ValueError(f"--merge: cannot read {path} as the results.json of stnet eval ({exc})") from None
+        if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list) or not all(
+                isinstance(r, dict) and {"sequence", "camera", "method", "persons"} <= r.keys() for r in doc["rows"]):
+            raise ValueError(f"--merge: {path} holds no score rows (expected the results.json of stnet eval)")
+        paths.append(path)
+        fresh = [r for r in doc.get("conditions") or [] if isinstance(r, dict)]
+        for r in doc["rows"]:
+            key = (r["sequence"], r["camera"], r["method"])
+            rows[key] = r
+            conditions[key] = [c for c in fresh if (c.get("sequence"), c.get("camera"), c.get("method")) == key]
+    return list(rows.values()), [c for group in conditions.values() for c in group], paths
+
+
+def _merge(args: argparse.Namespace, out: Path) -> dict:
+    """`run --merge`: one results.md / results.json of the rows of earlier ones."""
+    if args.sources:
+        raise ValueError(f"--merge combines earlier results and runs nothing: give no SOURCE (got {args.sources})")
+    rows, by_condition, paths = merged_results(args.merge)
+    md = (f"# merged from {len(paths)} results files\n\n" + "\n".join(f"- {p}" for p in paths) + "\n\n"
+          + tables(rows) + axis_table(rows) + condition_tables(by_condition) + "\n" + method_legend(rows))
+    write_text(out / "results.md", md + "\n")
+    write_text(out / "results.json", to_json({**metrics_document(rows), "conditions": by_condition,
+                                              "merged_from": [str(p) for p in paths]}, indent=1) + "\n")
+    if not args.json:
+        print(md)
+    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
 
 
 def _evaluate(args: argparse.Namespace, out: Path) -> dict:

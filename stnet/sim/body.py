@@ -91,6 +91,12 @@ def mouth(b: Body) -> np.ndarray:
     return b.center[:, 0] + b.axes[:, 0] @ u
 
 
+def face_direction(b: Body) -> np.ndarray:
+    """The unit direction the face points at each of the body's T times (the head's forward axis), (T, 3)."""
+    forward = b.axes[:, 0, :, 0]
+    return forward / np.linalg.norm(forward, axis=-1, keepdims=True)
+
+
 def _heading(person: Person, t: np.ndarray, v: np.ndarray, speed: np.ndarray,
              upright: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Forward and left unit vectors (T, 3): the yaw track, turned towards the walking direction `v`

@@ -10,7 +10,8 @@ scenario's own, byte for byte.
 Most conditions act in one window in the second half of the scene (after a clean stretch, so that a
 tracker has something to lose); the light, shake, blur and board windows fall where the target moves
 (a tracker blind to a still target loses nothing); the look-alike's long visit starts after the first
-quarter; `reverb` holds throughout. Window sizes are module constants below.
+quarter; `reverb` holds throughout the scene and labels the frames where a talker faces away from the
+arrays. Window sizes are module constants below.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import dataclasses
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +28,7 @@ from avgeom import Camera
 from stnet.data.sequence import GroundTruth
 
 from .activity import SILENT, SpeechActivity, merged
-from .body import Body, body
+from .body import Body, body, face_direction, mouth
 from .effects import light_level
 from .geometry import ray_box, ray_ellipsoid
 from .labels import ConditionLabels, labels_from_rows
@@ -65,6 +67,14 @@ NOISE_SNR_DB = -5.0
 
 REVERB_RT60 = 1.0
 """`reverb`: reverberation time, seconds."""
+
+MOUTH_DIRECTIVITY = 0.6
+"""`reverb`: the mouths' cardioid-family pattern p (g = p + (1 - p) cos theta: 4.4 dB down at the side,
+14 dB behind; `stnet.sim.audio` says why)."""
+
+AWAY_GAIN = 0.5
+"""`reverb`: a talker counts as facing away from the arrays when the mouth pattern's gain towards the
+microphones' centroid is at most this (6 dB below the front): cos theta <= -0.25 for p = 0.6."""
 
 LOOKALIKE_HOLD_S = (1.2, 1.6)
 """`look-alike`: range of the time the twin stands on the line from the target to each camera, seconds."""
@@ -421,12 +431,19 @@ def _out_of_view(scene: Scene, rng: np.random.Generator) -> Scene:
     legs_back = np.linalg.norm(p1 - south) / speed
     keys = [(t0, p0), (t0 + legs_out, south), (t0 + out_s, exit_), (t0 + out_s + away, exit_),
             (t1 - legs_back, south), (t1, p1)]
-    pos = target.position
-    times = [t for t in pos.times if t < t0 - 1e-3] + [k[0] for k in keys] + [t for t in pos.times if t > t1 + 1e-3]
-    values = [pos(t) - _sway(pos, t) for t in pos.times if t < t0 - 1e-3] + [k[1] - _sway(pos, k[0]) for k in keys] \
-        + [pos(t) - _sway(pos, t) for t in pos.times if t > t1 + 1e-3]
-    track = Trajectory(np.array(times), np.stack(values), pos.sway_amp, pos.sway_freq, pos.sway_phase)
-    return _replace_person(scene, dataclasses.replace(target, position=track))
+    return _replace_person(scene, dataclasses.replace(target, position=_spliced(target.position, keys)))
+
+
+def _spliced(track: Trajectory, keys: Sequence[tuple[float, Any]]) -> Trajectory:
+    """`track` with its keyframes from the first to the last time of `keys` (time, value of the whole
+    track at that time, sway included) replaced by them; the sway carries on."""
+    t0, t1 = keys[0][0], keys[-1][0]
+    before, after = [t for t in track.times if t < t0 - 1e-3], [t for t in track.times if t > t1 + 1e-3]
+    values = [track(t) - _sway(track, t) for t in before] \
+        + [np.atleast_1d(np.asarray(v, dtype=float)) - _sway(track, t) for t, v in keys] \
+        + [track(t) - _sway(track, t) for t in after]
+    return Trajectory(np.array([*before, *(k[0] for k in keys), *after]), np.stack(values), track.sway_amp,
+                      track.sway_freq, track.sway_phase)
 
 
 def _sway(track: Trajectory, t: float) -> np.ndarray:
@@ -521,12 +538,52 @@ def _target_silent_on(view: View) -> dict[str, np.ndarray]:
     return {target.id: ~target.speech.active(view.times) & someone}
 
 
+TURN_AWAY_S = (2.5, 3.5)
+"""`reverb`: range of the time the target spends turned away from the arrays, seconds (0.6 s of it to
+turn each way)."""
+
+
 def _reverb(scene: Scene, rng: np.random.Generator) -> Scene:
-    return _with(scene, rt60=REVERB_RT60)
+    """RT60 REVERB_RT60 and directional mouths; the target turns (body yaw, the head straight) to face
+    away from the arrays for 2.5-3.5 s in the second half, starting where they talk most (a talker
+    turning to a screen or a window). A walker's heading follows the walk, so the turn shows where the
+    target stands or sits."""
+    target = _target(scene)
+    length = rng.uniform(*TURN_AWAY_S)
+    lo = max(1.0, 0.45 * scene.duration)
+    starts = np.arange(lo, max(lo, scene.duration - length - 0.5) + 1e-9, 0.2)
+    grid = starts[:, None] + np.linspace(0.0, length, 16)
+    talk = target.speech.active(grid.ravel()).reshape(grid.shape).mean(1)
+    t0 = float(rng.choice(starts[talk >= talk.max() - 1e-9]))
+    t1 = t0 + length
+    centroid = scene.rig.mics.positions.numpy().mean(0)[:2]
+    yaw = target.yaw
+    keys, last = [], float(yaw(t0)[0])
+    for t in (t0 + 0.6, t1 - 0.6):
+        away = target.position(t) - centroid
+        angle = float(np.arctan2(away[1], away[0]))
+        last = angle + 2 * np.pi * np.round((last - angle) / (2 * np.pi))  # the nearer way round, no spin
+        keys.append(last)
+    turn = (t0, t0 + 0.6, t1 - 0.6, t1)
+    body_yaw = _spliced(yaw, list(zip(turn, [yaw(t0), *keys, yaw(t1)])))
+    head = target.head_yaw
+    head_yaw = _spliced(head, list(zip(turn, [head(t0), 0.0, 0.0, head(t1)])))
+    scene = _replace_person(scene, dataclasses.replace(target, yaw=body_yaw, head_yaw=head_yaw))
+    return _with(scene, rt60=REVERB_RT60, directivity=MOUTH_DIRECTIVITY)
 
 
-def _always(view: View) -> dict[str, np.ndarray]:
-    return view.everyone(np.ones(len(view.times), dtype=bool))
+def _facing_away_on(view: View) -> dict[str, np.ndarray]:
+    """Per person, the frames where the mouth's gain towards the microphones' centroid is at most
+    AWAY_GAIN: the direct sound is weak, the room's reflections and tail are not."""
+    centroid = view.scene.rig.mics.positions.numpy().mean(0)
+    p = MOUTH_DIRECTIVITY
+    out = {}
+    for person in view.scene.people:
+        b = view.bodies[person.id]
+        towards = centroid - mouth(b)
+        cos = np.einsum("fi,fi->f", face_direction(b), towards / np.linalg.norm(towards, axis=1, keepdims=True))
+        out[person.id] = p + (1 - p) * cos <= AWAY_GAIN
+    return out
 
 
 CONDITIONS: dict[str, Condition] = {c.name: c for c in (
@@ -550,7 +607,9 @@ CONDITIONS: dict[str, Condition] = {c.name: c for c in (
               _interferer, _interferer_on),
     Condition("target-silent", "audio", "the target is silent for two 2-3.5 s stretches while another talks",
               _target_silent, _target_silent_on),
-    Condition("reverb", "audio", f"strong reverberation, RT60 {REVERB_RT60:g} s, throughout", _reverb, _always),
+    Condition("reverb", "audio", f"strong reverberation, RT60 {REVERB_RT60:g} s, and directional mouths (p "
+              f"{MOUTH_DIRECTIVITY:g}) throughout; labelled where a talker faces away from the arrays",
+              _reverb, _facing_away_on),
     Condition("noise", "audio", f"diffuse noise at {NOISE_SNR_DB:g} dB SNR for 3-4.5 s",
               _window("noise", (3.0, 4.5), lambda rng: NOISE_SNR_DB), _window_on("noise")),
 )}

@@ -27,8 +27,8 @@ from stnet.data.av163 import write_av163_sequence
 
 from ..atomic import plain_name
 from ..strict_json import to_json
-from .audio import Acoustics, simulate_audio
-from .body import Body, body, mouth
+from .audio import Acoustics, Talker, simulate_audio
+from .body import Body, body, face_direction, mouth
 from .conditions import condition_labels
 from .effects import boxes_at, camera_blur, light_level, shake_rotation
 from .labels import SUFFIX as CONDITIONS_SUFFIX
@@ -139,7 +139,8 @@ def simulate(
     name = plain_name(scene_name(scenario, seed) if name is None else name, "name")
     scene = make_scene(scenario, seed, duration, rig, conditions)
     rt60 = scene.effects.rt60 if scene.effects.rt60 is not None else rt60
-    acoustics = Acoustics(rt60=rt60, snr_db=snr_db, max_order=max_order)
+    acoustics = Acoustics(rt60=rt60, snr_db=snr_db, max_order=max_order,
+                          directivity=1.0 if scene.effects.directivity is None else scene.effects.directivity)
     unknown = [c for c in cameras or () if c not in scene.rig.cameras]
     if unknown:
         raise ValueError(f"cameras: {unknown} not in the rig's {list(scene.rig.cameras)}")
@@ -155,6 +156,8 @@ def simulate(
     workers = _default_workers() if workers is None else max(1, int(workers))
     settings = {"rt60_s": rt60, "snr_db": snr_db, "voice": voice, "shutter_s": shutter, "max_order": max_order,
                 "video_offsets_frames": offsets}
+    if acoustics.directional:
+        settings["mouth_directivity_p"] = acoustics.directivity
     sidecar = to_json(describe(scene, settings), indent=2, sort_keys=True) + "\n"
     truth = ground_truth(scene, frames)
     extra = {f"{name}_simulation.json": sidecar,
@@ -268,9 +271,12 @@ def _audio(scene: Scene, dry: list[np.ndarray], acoustics: Acoustics, pool: Exec
            progress: Callable[[int], object]) -> np.ndarray:
     def track(person) -> Callable[[np.ndarray], np.ndarray]:
         return lambda t: mouth(body(person, t, scene.room.floor_z))
+
+    def facing(person) -> Callable[[np.ndarray], np.ndarray]:
+        return lambda t: face_direction(body(person, t, scene.room.floor_z))
     n = len(dry[0]) if dry else round(scene.duration * scene.fs)
     t = np.arange(n) / scene.fs
-    talkers = [(d, track(p), p.speech.active(t)) for p, d in zip(scene.people, dry)]
+    talkers = [Talker(d, track(p), p.speech.active(t), facing(p)) for p, d in zip(scene.people, dry)]
     sources, diffuse, source = [], None, scene.effects.interferer
     if source is not None:
         rng = np.random.default_rng(source.seed)

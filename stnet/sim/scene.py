@@ -183,7 +183,8 @@ class Effects:
     blur: windows of camera motion blur (blur length in pixels), direction drawn per (camera, frame);
     occluders: objects moving through the room; interferer: a directional noise source; noise: windows
     of diffuse noise (SNR in dB against the speech); rt60: reverberation time (s) that replaces the
-    setting; target: the person most conditions aim at; look_alike: persons dressed alike."""
+    setting; directivity: the mouths' cardioid-family pattern p (`stnet.sim.audio`; None: omnidirectional);
+    target: the person most conditions aim at; look_alike: persons dressed alike."""
 
     light: tuple[Window, ...] = ()
     flicker: tuple[Window, ...] = ()
@@ -193,6 +194,7 @@ class Effects:
     interferer: Interferer | None = None
     noise: tuple[Window, ...] = ()
     rt60: float | None = None
+    directivity: float | None = None
     target: str = "person1"
     look_alike: tuple[str, ...] = ()
 

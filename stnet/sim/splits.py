@@ -36,13 +36,14 @@ ROBUST_SCENARIOS: dict[str, tuple[str, ...]] = {
     "blur": ("sot-walk", "sot-sit", "mot-sit", "mot-cross", "sot-stand"),
     "interferer": ("sot-sit", "sot-walk", "mot-sit", "sot-stand", "mot-cross"),
     "target-silent": ("mot-stand", "mot-sit", "mot-cross", "mot-occlude", "mot-three"),
-    "reverb": ("sot-walk", "sot-sit", "mot-sit", "sot-stand", "mot-three"),
+    "reverb": ("sot-sit", "sot-walk", "mot-sit", "sot-stand", "mot-three"),
     "noise": ("sot-stand", "sot-sit", "mot-cross", "sot-walk", "mot-sit"),
     "meeting": ("mot-cross", "mot-stand", "mot-three", "mot-sit", "mot-stand"),
 }
 """Per condition (or preset), the scenarios of its robust scenes: the first for the test part (one where
 the condition breaks its modality: light, shake and blur on a walker, whom a blinded tracker loses; so the
-`meeting` test scene is two walkers in conversation),
+`meeting` test scene is two walkers in conversation; `reverb` on a seated talker, whom the stGCF finds
+while they face the arrays),
 all five (at other seeds) for the training part."""
 
 ROBUST_TEST: tuple[SceneSpec, ...] = tuple(
