@@ -32,14 +32,26 @@ def crop_origin(centre: tuple[float, float], size: int) -> tuple[int, int]:
     return math.floor(u - size / 2 + 0.5), math.floor(v - size / 2 + 0.5)
 
 
+def mean_colour(image: np.ndarray) -> np.ndarray:
+    """The mean colour (C,) float64 of `image` (H, W, C), numpy's mean to the last bit. Integer images of
+    up to 4 channels and 16 bits sum through `cv2.sumElems` (exact integer sums, then one division, as
+    numpy; about 100 times faster than its strided reduction on a 360 x 288 frame); others through numpy."""
+    if np.issubdtype(image.dtype, np.integer) and image.dtype.itemsize <= 2 and 1 <= image.shape[2] <= 4:
+        sums = cv2.sumElems(np.ascontiguousarray(image))[:image.shape[2]]
+        return np.array(sums) / (image.shape[0] * image.shape[1])
+    return image.reshape(-1, image.shape[2]).mean(0)
+
+
 def cut(image: np.ndarray, origin: tuple[int, int], size: int, fill: np.ndarray | None = None) -> np.ndarray:
     """The (size, size, C) window of `image` (H, W, C) at integer `origin` (x, y); pixels outside the image
-    take `fill` (default: the frame's mean colour)."""
+    take `fill` (default: the frame's `mean_colour`, computed only when the window leaves the image)."""
     if image.ndim != 3:
         raise ValueError(f"image: expected (H, W, C), got shape {image.shape}")
     h, w = image.shape[:2]
     x0, y0 = origin
-    fill = image.reshape(-1, image.shape[2]).mean(0) if fill is None else fill
+    if x0 >= 0 and y0 >= 0 and x0 + size <= w and y0 + size <= h:
+        return image[y0:y0 + size, x0:x0 + size].copy()
+    fill = mean_colour(image) if fill is None else fill
     out = np.empty((size, size, image.shape[2]), dtype=image.dtype)
     out[:] = np.round(fill).astype(image.dtype) if np.issubdtype(image.dtype, np.integer) else fill
     xs, ys = max(0, x0), max(0, y0)

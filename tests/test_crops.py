@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stnet.crops import crop_origin, cut, search_crop, template
+from stnet.crops import crop_origin, cut, mean_colour, search_crop, template
 
 
 def test_crop_maps_back_exactly():
@@ -30,6 +30,20 @@ def test_padding_is_mean_colour_and_inside_is_image(u, v):
     assert (crop[~inside] == mean).all()
     assert np.array_equal(crop[inside], img[(ys + oy)[inside], (xs + ox)[inside]])
     assert abs(ox + 60 - u) <= 0.5 and abs(oy + 60 - v) <= 0.5
+
+
+@given(channels=st.integers(1, 5), dtype=st.sampled_from([np.uint8, np.uint16, np.int16, np.float32]),
+       seed=st.integers(0, 2**16))
+def test_mean_colour_equals_numpy(channels, dtype, seed):
+    """cv2.mean's fast path (integer images of 1-4 channels) gives numpy's mean to the last bit."""
+    g = np.random.default_rng(seed)
+    info = np.iinfo(dtype) if np.issubdtype(dtype, np.integer) else None
+    img = (g.integers(info.min, info.max, (37, 53, channels), endpoint=True) if info else
+           g.standard_normal((37, 53, channels))).astype(dtype)
+    view = img[:, ::-1]  # a non-contiguous view
+    expected = view.reshape(-1, channels).mean(0)
+    got = mean_colour(view)
+    assert got.shape == (channels,) and np.array_equal(got, expected)
 
 
 def test_template_shape_and_content():

@@ -47,7 +47,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ..crops import ImageBox
+from ..crops import ImageBox, mean_colour
 from ..fields import real_field
 from ..sim.render import line_kernel, unit_noise
 from .samples import enlarged_box
@@ -202,7 +202,7 @@ def grid_spacing(crop_size: int, gcf_size: int) -> float:
 
 
 def _mean_colour(image: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(v) for v in np.round(image.reshape(-1, image.shape[2]).mean(0)))
+    return tuple(float(v) for v in np.round(mean_colour(image)))
 
 
 def _warp(image: np.ndarray, scale: float, centre: tuple[float, float], offset: tuple[float, float],
