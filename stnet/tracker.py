@@ -72,7 +72,11 @@ class TrackerConfig:
     position is reported (see step 4 above).
     separation: identities through crossings: where two speakers' estimates come closer than separation x
     the smaller initial face side, the one whose visual peak score fits its own recent scores less coasts
-    on its recent motion ("coast": no template update, no observer restart) until they part; 0 = off.
+    on its recent motion ("coast": no template update, no observer restart) until they part; 0 = off
+    (the default 1 was chosen on unseen validation scenes: docs/tracker.md).
+    renew_edge_template: a speaker whose initial template square leaves the image (one who starts at the
+    image edge: the template is partly padding) gets a new initial template, once, on the first frame its
+    tracked square lies wholly inside the image while it is not coasting ("renew").
     """
 
     theta1: float = PAPER_THRESHOLDS.theta1
@@ -91,7 +95,8 @@ class TrackerConfig:
     kalman: KalmanNoise = TRAINED
     observer: str = "stnet"
     agreement: float = 1.0
-    separation: float = 0.0
+    separation: float = 1.0
+    renew_edge_template: bool = False
 
     @classmethod
     def for_model(cls, model: STNet, **changes: Any) -> TrackerConfig:
@@ -124,8 +129,8 @@ class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
     "update" or "reset"; "restart" when an external observer was restarted at the estimate, "coast" when the
-    estimate is the speaker's motion while another speaker holds its place; "track" when there is nothing
-    to report."""
+    estimate is the speaker's motion while another speaker holds its place, "renew" when a template cut at
+    the image edge was taken again inside it; "track" when there is nothing to report."""
 
     speaker: str
     u: float
@@ -166,6 +171,8 @@ class _Speaker:
     history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     """The last frames not coasted: (t s, u px, v px, visual peak score)."""
     coasting: bool = False
+    partial: bool = False
+    """Whether the initial template's square left the image (and has not been renewed)."""
 
     @property
     def side(self) -> float:
@@ -242,7 +249,7 @@ class StreamingTracker:
         if observer is not None:
             observer.start(image, (x, y, w, h))
         self.speakers[speaker] = _Speaker(features, features, max(w, h), centre, self._depth_track(), observer,
-                                          (w, h))
+                                          (w, h), partial=not self._square_inside(centre, max(w, h)))
         self.last_image = image
 
     def push_audio(self, samples: Any) -> int:
@@ -371,6 +378,11 @@ class StreamingTracker:
             w, h = state.size
             state.observer.start(image, (restart[0] - w / 2, restart[1] - h / 2, w, h))
             tags.append("restart")
+        if (self.config.renew_edge_template and state.partial and not coast
+                and self._square_inside(state.centre, state.scale)):
+            state.initial = state.template = self._embed([self._template_image(image, state.centre, state.scale)])
+            state.partial = False
+            tags.append("renew")
         (x, y, z), heard = self._world_point(speaker, uv, gcc, maps, t)
         if not heard:
             tags.append("no-depth")
@@ -427,6 +439,12 @@ class StreamingTracker:
         size = self.model.config.crop_size
         search = (float(origin[0]), float(origin[1]), float(size), float(size))
         return vggcf(gcc, self.camera, self.audio.setup, self.depths, face, search, self.selection, self.grid_step)
+
+    def _square_inside(self, centre: tuple[float, float], side: float) -> bool:
+        """Whether the template square of a target of side `side` px at `centre` lies inside the image."""
+        half = side * self.model.config.template_context / 2
+        u, v = centre
+        return half <= u <= self.camera.width - half and half <= v <= self.camera.height - half
 
     def _template_image(self, image: np.ndarray, centre: tuple[float, float], side: float) -> np.ndarray:
         """The template (T, T, 3) of a target of side `side` px at `centre`, with the model's context."""
