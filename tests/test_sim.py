@@ -341,6 +341,8 @@ def test_directivity_settings_and_tail_power():
     for bad in (0.3, 1.2, float("nan")):
         with pytest.raises(ValueError, match="directivity"):
             Acoustics(directivity=bad)
+    with pytest.raises(ValueError, match="max_order, step, max_hop"):
+        Acoustics(step=0.0)
     rng = np.random.default_rng(0)
     dry = rng.standard_normal(FS).astype(np.float32) * 0.1
     lo, hi = np.array([-1.8, -7.2, -0.75]), np.array([1.8, 2.1, 1.65])

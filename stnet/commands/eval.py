@@ -76,6 +76,10 @@ def merged_results(files: list[Path]) -> tuple[list[dict], list[dict], list[Path
     rows: dict[tuple, dict] = {}
     conditions: dict[tuple, list[dict]] = {}
     paths = []
+
+    def key(r: dict) -> tuple:
+        return r.get("sequence"), r.get("camera"), r.get("method")
+
     for given in files:
         path = given / "results.json" if given.is_dir() else given
         try:
@@ -86,11 +90,13 @@ def merged_results(files: list[Path]) -> tuple[list[dict], list[dict], list[Path
                 isinstance(r, dict) and {"sequence", "camera", "method", "persons"} <= r.keys() for r in doc["rows"]):
             raise ValueError(f"--merge: {path} holds no score rows (expected the results.json of stnet eval)")
         paths.append(path)
-        fresh = [r for r in doc.get("conditions") or [] if isinstance(r, dict)]
+        fresh: dict[tuple, list[dict]] = {}
+        for c in doc.get("conditions") or []:
+            if isinstance(c, dict):
+                fresh.setdefault(key(c), []).append(c)
         for r in doc["rows"]:
-            key = (r["sequence"], r["camera"], r["method"])
-            rows[key] = r
-            conditions[key] = [c for c in fresh if (c.get("sequence"), c.get("camera"), c.get("method")) == key]
+            rows[key(r)] = r
+            conditions[key(r)] = fresh.get(key(r), [])
     return list(rows.values()), [c for group in conditions.values() for c in group], paths
 
 
@@ -100,10 +106,21 @@ def _merge(args: argparse.Namespace, out: Path) -> dict:
         raise ValueError(f"--merge combines earlier results and runs nothing: give no SOURCE (got {args.sources})")
     rows, by_condition, paths = merged_results(args.merge)
     md = (f"# merged from {len(paths)} results files\n\n" + "\n".join(f"- {p}" for p in paths) + "\n\n"
-          + tables(rows) + axis_table(rows) + condition_tables(by_condition) + "\n" + method_legend(rows))
+          + _score_tables(rows, by_condition))
+    doc = {**metrics_document(rows), "conditions": by_condition, "merged_from": [str(p) for p in paths]}
+    return _write_results(args, out, md, doc, rows)
+
+
+def _score_tables(rows: list[dict], by_condition: list[dict]) -> str:
+    """Markdown of score rows and per-condition rows: the overall tables, the 3D error per axis, the
+    per-condition tables and the method legend."""
+    return tables(rows) + axis_table(rows) + condition_tables(by_condition) + "\n" + method_legend(rows)
+
+
+def _write_results(args: argparse.Namespace, out: Path, md: str, doc: dict, rows: list[dict]) -> dict:
+    """results.md and results.json into `out` (staged for --out), `md` printed unless --json."""
     write_text(out / "results.md", md + "\n")
-    write_text(out / "results.json", to_json({**metrics_document(rows), "conditions": by_condition,
-                                              "merged_from": [str(p) for p in paths]}, indent=1) + "\n")
+    write_text(out / "results.json", to_json(doc, indent=1) + "\n")
     if not args.json:
         print(md)
     return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
@@ -132,14 +149,8 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
                                          view_labels(r.sequence, r.camera))
     rows += [score(f.sequence, f.camera, f.tracks, f.method, f.truth) for f in fused_runs(stnet_runs, config=config)]
     md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
-          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + tables(rows) + axis_table(rows)
-          + condition_tables(by_condition) + "\n" + method_legend(rows))
-    write_text(out / "results.md", md + "\n")
-    write_text(out / "results.json", to_json({**metrics_document(rows), "conditions": by_condition}, indent=1)
-               + "\n")
-    if not args.json:
-        print(md)
-    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
+          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + _score_tables(rows, by_condition))
+    return _write_results(args, out, md, {**metrics_document(rows), "conditions": by_condition}, rows)
 
 
 def run_protocol(args: argparse.Namespace, methods: tuple[str, ...], model: STNet | None,
@@ -162,11 +173,7 @@ def run_protocol(args: argparse.Namespace, methods: tuple[str, ...], model: STNe
           + "".join(f"\n\nSync: {n}" for n in notes))
     doc = {"protocol": args.protocol, "data": str(args.data), "complete": complete, "sync_notes": notes,
            "session_shifts": shifts, **metrics_document(rows)}
-    write_text(out / "results.md", md + "\n")
-    write_text(out / "results.json", to_json(doc, indent=1) + "\n")
-    if not args.json:
-        print(md)
-    return {"rows": rows, "files": [str(args.out / "results.md"), str(args.out / "results.json")]}
+    return _write_results(args, out, md, doc, rows)
 
 
 def _names(text: str | None) -> list[str] | None:

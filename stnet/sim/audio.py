@@ -91,6 +91,8 @@ class Acoustics:
                              f"{self.directivity}")
         if not 0 < self.turn <= math.pi:
             raise ValueError(f"turn: expected a face turn in (0, pi] radians between sub-sources, got {self.turn}")
+        if self.max_order < 0 or self.step <= 0 or self.max_hop <= 0:
+            raise ValueError("max_order, step, max_hop: expected max_order >= 0, step > 0 m, max_hop > 0 s")
 
     @property
     def directional(self) -> bool:
@@ -98,11 +100,9 @@ class Acoustics:
 
     def tail_gain(self) -> float:
         """Amplitude of the diffuse tail relative to an omnidirectional mouth's: the root of the mouth
-        pattern's mean power over the sphere."""
+        pattern's mean power over the sphere (1 for p = 1)."""
         p = self.directivity
         return math.sqrt(p * p + (1 - p) ** 2 / 3)
-        if self.max_order < 0 or self.step <= 0 or self.max_hop <= 0:
-            raise ValueError("max_order, step, max_hop: expected max_order >= 0, step > 0 m, max_hop > 0 s")
 
 
 class Talker(NamedTuple):
@@ -325,8 +325,9 @@ def _hear(out: np.ndarray, model: RoomModel, dry: np.ndarray, mouth_at: Callable
             progress(len(batch))
     if model.keep and np.any(dry):
         start, tail = diffuse_tail(model, acoustics.rt60, rng)
-        gain = 1.0 if facing_at is None else acoustics.tail_gain()
-        _add(out, fftconvolve(dry[None], tail if gain == 1.0 else tail * np.float32(gain), axes=1), start + _lead())
+        if facing_at is not None:
+            tail *= np.float32(acoustics.tail_gain())
+        _add(out, fftconvolve(dry[None], tail, axes=1), start + _lead())
 
 
 def _mouth_pattern(facing: np.ndarray, p: float) -> CardioidFamily:

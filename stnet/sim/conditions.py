@@ -133,14 +133,20 @@ def _busy(scene: Scene, rng: np.random.Generator, length: float) -> float:
     """A window start in the second half (as `_late`) where the target moves: among the starts on a
     0.2 s grid, one whose head path over the window is in the longest third (a tracker that loses
     sight of a still target loses nothing)."""
-    lo = max(1.0, 0.45 * scene.duration)
-    starts = np.arange(lo, max(lo, scene.duration - length - 1.0) + 1e-9, 0.2)
+    starts = _late_starts(scene, length, 1.0)
     if len(starts) < 3:
         return _late(rng, scene.duration, length)
     t = starts[:, None] + np.linspace(0.0, length, 12)
     head = body(_target(scene), t.ravel(), scene.room.floor_z).center[:, 0].reshape(len(starts), 12, 3)
     path = np.linalg.norm(np.diff(head, axis=1), axis=-1).sum(axis=1)
     return float(rng.choice(starts[path >= np.quantile(path, 2 / 3)]))
+
+
+def _late_starts(scene: Scene, length: float, end: float) -> np.ndarray:
+    """Window starts on a 0.2 s grid in the second half of the scene (from 45 %, at least 1 s in) for a
+    window of `length` s that ends at least `end` s before the scene does (at least one start)."""
+    lo = max(1.0, 0.45 * scene.duration)
+    return np.arange(lo, max(lo, scene.duration - length - end) + 1e-9, 0.2)
 
 
 def _with(scene: Scene, **changes) -> Scene:
@@ -550,8 +556,7 @@ def _reverb(scene: Scene, rng: np.random.Generator) -> Scene:
     target stands or sits."""
     target = _target(scene)
     length = rng.uniform(*TURN_AWAY_S)
-    lo = max(1.0, 0.45 * scene.duration)
-    starts = np.arange(lo, max(lo, scene.duration - length - 0.5) + 1e-9, 0.2)
+    starts = _late_starts(scene, length, 0.5)
     grid = starts[:, None] + np.linspace(0.0, length, 16)
     talk = target.speech.active(grid.ravel()).reshape(grid.shape).mean(1)
     t0 = float(rng.choice(starts[talk >= talk.max() - 1e-9]))
