@@ -4,15 +4,19 @@ The tracker's own choices (the visual observer, the agreement gate, θ1/θ2, ide
 here, on training-split scenes only (default `av16.3-sim:train`, simulated where missing; add
 robust-train scenes by folder), never on a test split. Each variant is a `TrackerConfig` override
 written NAME=FIELD:VALUE[,FIELD:VALUE...]; CSRT runs beside them as the reference. Prints one table:
-SOT MAE px / ACC %, MOT MAE px / MOTA / IDS, averaged over the views; --json writes every row.
+SOT MAE px / ACC %, MOT MAE px / MOTA / IDS, averaged over the views; --json writes every row. With
+--fuse each sequence's cameras are tracked in step (`stnet.multicam.track_cameras`), with the fusion's
+feedback off, on or both, and each camera's own tracks and the fused ones are scored.
 
     python -m benchmarks.tune_tracker --variant own=observer:stnet --variant csrt=observer:csrt
+    python -m benchmarks.tune_tracker data/validation --fuse both --variant motion=coast_rule:motion
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import time
@@ -22,6 +26,7 @@ import numpy as np
 from stnet.commands.eval import load_sources, select_views
 from stnet.evaluate import ground_truth, run_method, score
 from stnet.model import STNet, load_model
+from stnet.multicam import FusionConfig, track_cameras
 from stnet.tracker import TrackerConfig
 
 REFERENCE = "csrt-alone"
@@ -56,25 +61,33 @@ def main() -> None:
     p.add_argument("--no-csrt", action="store_true", help="leave out the CSRT reference")
     p.add_argument("--weights", help="checkpoint (default: the shipped weights); variants start from its calibrated "
                                      "thresholds (TrackerConfig.for_model)")
+    p.add_argument("--fuse", choices=("off", "on", "both"), default=None,
+                   help="track each sequence's cameras in step (stnet.multicam.track_cameras) with feedback off, on "
+                        "or both, and score each camera's own tracks (NAME-cameras[-fb]) and the fused ones "
+                        "(NAME-fused[-fb]) instead of one camera at a time")
     p.add_argument("--json", help="write every row to this file")
     args = p.parse_args()
     model = load_model(args.weights)
     variants = [parse_variant(v, model) for v in args.variant] or [("default", TrackerConfig.for_model(model))]
-    views = select_views(load_sources(args.sources), args.cameras.split(",") if args.cameras else None, False)
+    sequences = load_sources(args.sources)
+    cameras = args.cameras.split(",") if args.cameras else None
     rows = []
-    for seq, cam in views:
-        truth = ground_truth(seq, cam)
-        jobs = [(name, "stnet", cfg) for name, cfg in variants] + ([] if args.no_csrt else [(REFERENCE, "csrt", None)])
-        for name, method, cfg in jobs:
-            t0 = time.perf_counter()
-            row = score(seq, cam, run_method(method, model, seq, cam, cfg), name, truth)
-            row["seconds"] = time.perf_counter() - t0
-            rows.append(row)
-            print(f"{seq.name} {cam} {name}: MAE {row['mae_px']:.2f} px, MOTA {row['mota']:.1f}, "
-                  f"{row['seconds']:.1f} s", flush=True)
+    if args.fuse:
+        rows = fused_rows(model, sequences, cameras, variants, args.fuse)
+    else:
+        for seq, cam in select_views(sequences, cameras, False):
+            truth = ground_truth(seq, cam)
+            jobs = [(name, "stnet", cfg) for name, cfg in variants]
+            jobs += [] if args.no_csrt else [(REFERENCE, "csrt", None)]
+            for name, method, cfg in jobs:
+                t0 = time.perf_counter()
+                row = score(seq, cam, run_method(method, model, seq, cam, cfg), name, truth)
+                row["seconds"] = time.perf_counter() - t0
+                rows.append(row)
+                _report(row)
     print("\n| variant | SOT MAE px | SOT ACC % | MOT MAE px | MOTA | IDS | s/view |")
     print("|---|---|---|---|---|---|---|")
-    for name in [n for n, _ in variants] + ([] if args.no_csrt else [REFERENCE]):
+    for name in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == name]
         sot, mot = [r for r in mine if r["persons"] == 1], [r for r in mine if r["persons"] > 1]
         print(f"| {name} | {_mean(sot, 'mae_px'):.2f} | {_mean(sot, 'acc'):.1f} | {_mean(mot, 'mae_px'):.2f} | "
@@ -82,6 +95,34 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1, default=float)
+
+
+def fused_rows(model: STNet, sequences: list, cameras: list[str] | None, variants: list[tuple[str, TrackerConfig]],
+               feedback: str) -> list[dict]:
+    """Score rows of every variant with each sequence's cameras tracked in step: per camera its own tracks
+    and the fused ones, for feedback "off", "on" or "both"."""
+    rows = []
+    settings = {"off": (False,), "on": (True,), "both": (False, True)}[feedback]
+    for seq in sequences:
+        cams = [c for c in seq.cameras if cameras is None or c in cameras]
+        truths = {c: ground_truth(seq, c) for c in cams}
+        for (name, cfg), on in itertools.product(variants, settings):
+            t0 = time.perf_counter()
+            result = track_cameras(model, seq, cams, config=cfg, fusion=FusionConfig(feedback=on), progress=False)
+            seconds = (time.perf_counter() - t0) / len(cams)
+            tag = "-fb" if on else ""
+            for c in cams:
+                for kind, tracks in (("cameras", result.single[c]), ("fused", result.fused.per_camera[c])):
+                    row = score(seq, c, tracks, f"{name}-{kind}{tag}", truths[c])
+                    row["seconds"] = seconds
+                    rows.append(row)
+                    _report(row)
+    return rows
+
+
+def _report(row: dict) -> None:
+    print(f"{row['sequence']} {row['camera']} {row['method']}: MAE {row['mae_px']:.2f} px, MOTA {row['mota']:.1f}, "
+          f"3D {row['mae_3d_m']:.3f} m, {row['seconds']:.1f} s", flush=True)
 
 
 def _mean(rows: list[dict], key: str) -> float:

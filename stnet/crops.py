@@ -1,8 +1,13 @@
-"""Search crops and templates cut from video frames, with the frame's mean colour outside the image.
+"""Search crops and templates cut from video frames: a search crop has the frame's mean colour outside
+the image, a template its own edge pixels carried outwards.
 
 One integer origin per crop, for the pixels and for positions (the reference code mixed float and rounded
 origins; docs/decisions.md, B11, B12): the crop of size S at centre c covers image
 pixels [o, o + S) with o = floor(c - S/2 + 0.5), and a position p in crop pixels is p + o in the image.
+
+Templates of a face at the image edge (a person walking in) are filled by replicating the image's
+border pixels rather than with the mean colour the reference code uses: a flat block of mean colour
+made most of such a template, and the tracker took the person's torso for the face (docs/tracker.md).
 """
 
 from __future__ import annotations
@@ -68,16 +73,32 @@ def search_crop(image: np.ndarray, centre: tuple[float, float], size: int = SEAR
     return cut(image, origin, size), origin
 
 
+def replicated(image: np.ndarray, origin: tuple[int, int], size: int) -> np.ndarray:
+    """The (size, size, C) window of `image` (H, W, C) at integer `origin` (x, y), the pixels outside the
+    image taken from the nearest image pixel (`cv2.BORDER_REPLICATE`); the frame's mean colour where the
+    window holds no image pixel at all."""
+    h, w = image.shape[:2]
+    x0, y0 = origin
+    xs, ys, xe, ye = max(0, x0), max(0, y0), min(w, x0 + size), min(h, y0 + size)
+    if not (xs < xe and ys < ye):
+        return cut(image, origin, size)
+    inner = np.ascontiguousarray(image[ys:ye, xs:xe])
+    return cv2.copyMakeBorder(inner, ys - y0, y0 + size - ye, xs - x0, x0 + size - xe, cv2.BORDER_REPLICATE)
+
+
 def template(image: np.ndarray, box: ImageBox, size: int = TEMPLATE_SIZE,
              context: float = 1.0) -> np.ndarray:
-    """The target template: the square of side context x max(w, h) centred on `box` (x, y, w, h),
-    mean-colour padded, resized bilinearly to (size, size, 3). context = 1: no margin (the reference);
-    use the model configuration's `template_context`."""
+    """The target template: the square of side context x max(w, h) centred on `box` (x, y, w, h), its
+    part outside the image filled with the image's edge pixels (`replicated`), resized bilinearly to
+    (size, size, 3). context = 1: no margin (the reference); use the model configuration's
+    `template_context`."""
     x, y, w, h = box
     if not (w > 0 and h > 0):
         raise ValueError(f"box: expected width and height > 0, got {box}")
     if not context > 0:
         raise ValueError(f"context: expected a factor > 0, got {context}")
+    if image.ndim != 3:
+        raise ValueError(f"image: expected (H, W, C), got shape {image.shape}")
     side = max(1, round(context * max(w, h)))
-    square = cut(image, crop_origin((x + w / 2, y + h / 2), side), side)
+    square = replicated(image, crop_origin((x + w / 2, y + h / 2), side), side)
     return cv2.resize(square, (size, size), interpolation=cv2.INTER_LINEAR)

@@ -26,7 +26,7 @@ from .baselines import track_csrt, track_gcf3d, track_pf, track_stgcf, track_vis
 from .data import Sequence, default_depths
 from .metrics import acc, clear_mot, image_gate, mae
 from .model import STNet
-from .multicam import FusionConfig, fuse
+from .multicam import FusionConfig, fuse, track_cameras
 from .schema import METRIC_UNITS
 from .tracker import TrackerConfig, initial_boxes, track_sequence
 from .tracks import Track
@@ -46,6 +46,8 @@ METHOD_DESCRIPTIONS = {
           "their reliability (a classical peer, docs/peers.md)",
     "stnet-fused": "the stnet tracks of every camera of the sequence fused into one 3D track per speaker "
                    "(`stnet.multicam`), projected back into each camera (`--fuse`)",
+    "stnet-multicam": "each camera's own STNet tracker while the cameras are tracked in step and a camera that "
+                      "strays from the others' fused point is recentred on it (`--fuse` with `--feedback on`)",
 }
 """What each method name in the tables means (the legend of metrics.md and results.md)."""
 
@@ -171,20 +173,29 @@ def runs(views: list[tuple[Sequence, str]], model: STNet | None, methods: tuple[
                 bar.update()
 
 
-def fused_runs(stnet_runs: list[Run], fusion: FusionConfig | None = None,
+def fused_runs(stnet_runs: list[Run], model: STNet, fusion: FusionConfig | None = None,
                config: TrackerConfig | None = None) -> Iterator[Run]:
-    """The "stnet-fused" runs: per sequence, the stnet tracks of all its cameras among `stnet_runs` fused
-    (`stnet.multicam.fuse`), one run per camera with the fused tracks projected into it."""
+    """The "stnet-fused" runs: per sequence, its cameras among `stnet_runs` fused into one 3D track per
+    speaker, one run per camera with the fused tracks projected into it. With `fusion.feedback` the
+    cameras are tracked again in step (`stnet.multicam.track_cameras`), and each camera's own tracks of
+    that run follow as "stnet-multicam"; without it the runs' tracks are fused (`stnet.multicam.fuse`)."""
+    fusion = fusion or FusionConfig()
     groups: dict[str, list[Run]] = {}
     for r in stnet_runs:
         groups.setdefault(r.sequence.name, []).append(r)
-    z_offset = (config or TrackerConfig()).z_offset_m
     for group in groups.values():
-        rig = group[0].sequence.rig
-        fused = fuse({r.camera: r.tracks for r in group}, rig, {r.camera: r.sequence.frame_times(r.camera)
-                                                                for r in group}, fusion, z_offset)
+        sequence, cameras = group[0].sequence, [r.camera for r in group]
+        single = None
+        if fusion.feedback:
+            fused, single = track_cameras(model, sequence, cameras, config=config, fusion=fusion, progress=False)
+        else:
+            z_offset = (config or TrackerConfig.for_model(model)).z_offset_m
+            fused = fuse({r.camera: r.tracks for r in group}, sequence.rig,
+                         {c: sequence.frame_times(c) for c in cameras}, fusion, z_offset)
         for r in group:
             yield Run(r.sequence, r.camera, "stnet-fused", fused.per_camera[r.camera], r.truth)
+        for r in group if single is not None else ():
+            yield Run(r.sequence, r.camera, "stnet-multicam", single[r.camera], r.truth)
 
 
 def axis_table(rows: list[dict]) -> str:

@@ -32,22 +32,29 @@ reference camera's frame times (the first camera given), per speaker:
    moves towards the point below the head centre.
 
 The fused head is projected back into every camera at that camera's own frame times (the face-box
-centre, the 2D the trackers and their ground truth use): `FusedTracks.per_camera`. The fusion runs
-after the cameras were tracked; it does not feed the fused point back into a camera's tracker (a
-drifted camera is dropped while it disagrees, not corrected).
+centre, the 2D the trackers and their ground truth use): `FusedTracks.per_camera`.
+
+`fuse` fuses tracks made before (a drifted camera is dropped while it disagrees, not corrected).
+`track_cameras` tracks the cameras in step, one reference frame at a time, and fuses as it goes; with
+`FusionConfig.feedback`, where two or more cameras fix the point and another camera's estimate lies
+more than `gate_px` from its projection (inside that camera's image), that camera's tracker is
+recentred there (`StreamingTracker.recentre`: the next crop at the projection, the initial template,
+state tag "recentre"): a camera that lost its speaker (drifted, took another person, or clamped at the
+edge while the speaker is in view) is put back by the others.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from avgeom import Camera, Rig
 
@@ -58,7 +65,7 @@ from .kalman import ConstantVelocityKalman, KalmanNoise, ray_measurement
 from .model import STNet
 from .schema import CLOCK, PIXELS, WORLD
 from .strict_json import to_json
-from .tracker import TrackerConfig, track_sequence
+from .tracker import Estimate, StreamingTracker, TrackerConfig, start_boxes, tracked_frames, tracks_of
 from .tracks import Track, csv_cell
 
 FUSED_KALMAN = KalmanNoise(accel=0.1, restart_m=0.5)
@@ -78,7 +85,9 @@ class FusionConfig:
     apart (s). kalman: the fused filter's motion noise and limits. mouth_drop_m, mouth_forward_m: the
     mouth below and ahead of the head centre, m. facing_rate: weight of each frame's facing cue in the
     running mean (per frame). walk_weight, walk_speed: the walking direction's weight in the facing
-    cue, full from walk_speed m/s on."""
+    cue, full from walk_speed m/s on. feedback: `track_cameras` recentres a camera's tracker on the fused
+    point where two or more other cameras fix it and the camera's own estimate lies more than gate_px
+    from its projection (inside the image)."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -93,6 +102,7 @@ class FusionConfig:
     facing_rate: float = 0.1
     walk_weight: float = 10.0
     walk_speed: float = 0.3
+    feedback: bool = True
 
     def __post_init__(self) -> None:
         for name in ("sigma_px", "sigma_audio", "gate_px", "max_gap_s", "walk_speed"):
@@ -271,22 +281,33 @@ def fuse(tracks: Mapping[str, Sequence[Track]], rig: Rig, frame_times: Mapping[s
     return FusedTracks(fused, reference, per_camera)
 
 
-def _fuse_speaker(speaker: str, views: list[_Camera], frames: np.ndarray, times: np.ndarray, rig: Rig,
-                  config: FusionConfig) -> tuple[FusedTrack, np.ndarray]:
-    """The fused track of one speaker over the reference frames `frames` at `times` (module docstring),
-    and the filtered face-box centre (F, 3) m."""
-    kf = ConstantVelocityKalman(config.kalman)
-    lo, hi = (b.numpy().astype(float) for b in rig.source_box)
-    drop = np.array([0.0, 0.0, config.mouth_drop_m])
-    n = len(times)
-    xyz, head, residual = np.full((n, 3), np.nan), np.full((n, 3), np.nan), np.full(n, np.nan)
-    used_names, states = [""] * n, ["coast"] * n
-    facing = np.zeros(2)
-    last = None
-    for k, t in enumerate(times):
-        if last is not None:
-            kf.predict(max(0.0, t - last))
-        last = t
+class _Step(NamedTuple):
+    """One reference frame of one speaker's fusion: the filtered face-box centre (3,) m and the mouth
+    (3,) m (None before the filter starts), the cameras used, the state and the largest residual px."""
+
+    head: np.ndarray | None
+    xyz: np.ndarray | None
+    cameras: list[str]
+    state: str
+    residual_px: float
+
+
+class _SpeakerFusion:
+    """One speaker's fusion, frame by frame (module docstring, steps 2-5)."""
+
+    def __init__(self, rig: Rig, config: FusionConfig) -> None:
+        self.config, self.kf = config, ConstantVelocityKalman(config.kalman)
+        self.lo, self.hi = (b.numpy().astype(float) for b in rig.source_box)
+        self.drop = np.array([0.0, 0.0, config.mouth_drop_m])
+        self.facing = np.zeros(2)
+        self.last: float | None = None
+
+    def step(self, t: float, views: Sequence[_Camera]) -> _Step:
+        """Fuse the `views`' estimates at `t` s."""
+        config, kf = self.config, self.kf
+        if self.last is not None:
+            kf.predict(max(0.0, t - self.last))
+        self.last = t
         candidates = []
         for v in views:
             obs = v.at(t, config.max_gap_s)
@@ -296,28 +317,51 @@ def _fuse_speaker(speaker: str, views: list[_Camera], frames: np.ndarray, times:
             if q < config.min_quality or set(state.split("+")) & set(config.drop_tags):
                 continue
             candidates.append((v, uv, _ray(v, direction, q, config), point))
-        kept, point = _consensus(candidates, drop, config)
+        kept, point = _consensus(candidates, self.drop, config)
+        used, state, residual = [], "coast", math.nan
         if kept:
             audio = np.median(np.stack([p for *_, p in kept]), axis=0)
-            rows = [ray_rows(r, point if point is not None else audio - drop) for _, _, r, _ in kept]
-            rows.append((audio - drop, np.eye(3), np.eye(3) * config.sigma_audio**2))
+            rows = [ray_rows(r, point if point is not None else audio - self.drop) for _, _, r, _ in kept]
+            rows.append((audio - self.drop, np.eye(3), np.eye(3) * config.sigma_audio**2))
             if kf.x is None or (len(kept) >= 2 and point is not None
                                 and np.linalg.norm(point - kf.position) > config.kalman.restart_m):
                 _start(kf, rows)
             else:
                 for z, H, R in rows:
                     kf.update(z, H, R)
-            kf.confine(lo, hi)
-            facing = _facing(facing, kf, audio - drop, config)
-            used_names[k] = "+".join(v.name for v, *_ in kept)
-            states[k] = "fused" if len(kept) >= 2 else "single"
-            residual[k] = max(_pixel_distance(v.camera, kf.position, uv) for v, uv, _, _ in kept)
+            kf.confine(self.lo, self.hi)
+            self.facing = _facing(self.facing, kf, audio - self.drop, config)
+            used = [v.name for v, *_ in kept]
+            state = "fused" if len(kept) >= 2 else "single"
+            residual = max(_pixel_distance(v.camera, kf.position, uv) for v, uv, _, _ in kept)
         elif kf.x is not None:
             kf.hold()  # seen by no camera (e.g. out of every view): stay where last seen
-        if kf.x is not None:
-            head[k] = kf.position
-            xyz[k] = kf.position + drop + np.array([*(config.mouth_forward_m * facing), 0.0])
-    return FusedTrack(speaker, frames, times, xyz, used_names, states, residual), head
+        if kf.x is None:
+            return _Step(None, None, used, state, residual)
+        head = kf.position.copy()
+        return _Step(head, head + self.drop + np.array([*(config.mouth_forward_m * self.facing), 0.0]), used, state,
+                     residual)
+
+
+def _fuse_speaker(speaker: str, views: list[_Camera], frames: np.ndarray, times: np.ndarray, rig: Rig,
+                  config: FusionConfig) -> tuple[FusedTrack, np.ndarray]:
+    """The fused track of one speaker over the reference frames `frames` at `times` (module docstring),
+    and the filtered face-box centre (F, 3) m."""
+    fusion = _SpeakerFusion(rig, config)
+    return _fused_track(speaker, frames, times, [fusion.step(t, views) for t in times])
+
+
+def _fused_track(speaker: str, frames: np.ndarray, times: np.ndarray,
+                 steps: list[_Step]) -> tuple[FusedTrack, np.ndarray]:
+    """The `FusedTrack` of a speaker's steps at reference `frames` and `times`, and its heads (F, 3) m."""
+    n = len(steps)
+    xyz, head = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    for k, step in enumerate(steps):
+        if step.head is not None:
+            head[k], xyz[k] = step.head, step.xyz
+    residual = np.array([step.residual_px for step in steps], dtype=float)
+    return FusedTrack(speaker, np.asarray(frames, dtype=int), np.asarray(times, dtype=float), xyz,
+                      ["+".join(step.cameras) for step in steps], [step.state for step in steps], residual), head
 
 
 def _facing(facing: np.ndarray, kf: ConstantVelocityKalman, audio: np.ndarray, config: FusionConfig) -> np.ndarray:
@@ -415,19 +459,96 @@ def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | No
                   init_boxes: Mapping[str, Mapping[str, Any]] | None = None, config: TrackerConfig | None = None,
                   fusion: FusionConfig | None = None, progress: bool = True) -> MultiCameraResult:
     """Track every speaker of `sequence` on each of `cameras` (default: all; the first is the reference
-    of the fused frames) with `track_sequence`, and fuse them (`fuse`).
+    of the fused frames) and fuse them, frame by frame: at each reference frame every camera is tracked
+    up to that time (`stnet.tracker.tracked_frames`), the speakers' estimates are fused as `fuse` does,
+    and with `fusion.feedback` a camera left out of a fused point it disagrees with is recentred on that
+    point's projection (module docstring). Without feedback the result is `fuse` of `track_sequence`'s
+    tracks.
 
     init_boxes: {camera: {speaker: (x, y, w, h)}} on frame 0 of that camera, or None (each person's first
-    ground-truth face box on each camera)."""
+    ground-truth face box on each camera). config None: `TrackerConfig.for_model(model)`."""
     names = list(cameras or sequence.cameras)
     missing = [c for c in names if c not in sequence.cameras]
     if missing or not names:
         raise ValueError(f"cameras: {sequence.name} has {', '.join(sequence.cameras)}, not {', '.join(missing)}")
-    config = config or TrackerConfig()
-    single = {c: track_sequence(model, sequence, c, (init_boxes or {}).get(c), config=config, progress=progress)
-              for c in names}
-    times = {c: sequence.frame_times(c) for c in names}
-    return MultiCameraResult(fuse(single, sequence.rig, times, fusion, config.z_offset_m), single)
+    config, fusion = config or TrackerConfig.for_model(model), fusion or FusionConfig()
+    rig, shift = sequence.rig, np.array([0.0, 0.0, config.z_offset_m])
+    streams = [_Stream(c, rig.cameras[c], start_boxes(sequence, c, (init_boxes or {}).get(c)), shift)
+               for c in names]
+    for stream in streams:
+        stream.frames = tracked_frames(model, sequence, stream.name, stream.starts, config=config, progress=False)
+    reference = sequence.frame_times(names[0])
+    fusers: dict[str, _SpeakerFusion] = {}
+    steps: dict[str, list[tuple[int, float, _Step]]] = {}
+    for k, t in enumerate(tqdm(reference, desc=f"{sequence.name} {'+'.join(names)}", unit="frame",
+                               disable=not progress)):
+        for stream in streams:
+            stream.advance_to(float(t))
+        for speaker in dict.fromkeys(s for stream in streams for s in stream.started(float(t))):
+            views = [v for stream in streams if (v := stream.view(speaker)) is not None]
+            step = fusers.setdefault(speaker, _SpeakerFusion(rig, fusion)).step(float(t), views)
+            steps.setdefault(speaker, []).append((k, float(t), step))
+            if fusion.feedback and step.state == "fused":
+                for stream in streams:
+                    if stream.name not in step.cameras:
+                        stream.recentre(speaker, step.head, fusion.gate_px)
+    single = {stream.name: tracks_of(stream.rows) for stream in streams}
+    order = dict.fromkeys(tr.speaker for ts in single.values() for tr in ts)
+    fused, heads = [], []
+    for speaker in (s for s in order if s in steps):
+        frames, times, kept = zip(*steps[speaker])
+        track, head = _fused_track(speaker, np.array(frames), np.array(times), list(kept))
+        track.xyz = track.xyz + shift
+        fused.append(track)
+        heads.append(head)
+    per_camera = {c: [project(tr, h, rig.cameras[c], sequence.frame_times(c), c, single[c])
+                      for tr, h in zip(fused, heads)] for c in names}
+    return MultiCameraResult(FusedTracks(fused, names[0], per_camera), single)
+
+
+class _Stream:
+    """One camera's tracker advanced frame by frame for `track_cameras`: its estimates {speaker: [(frame,
+    time s, Estimate)]} (the speakers of `starts` in order) and the time of its last tracked frame."""
+
+    def __init__(self, name: str, camera: Camera, starts: Mapping[str, Any], shift: np.ndarray) -> None:
+        self.name, self.camera, self.shift, self.starts = name, camera, shift, starts
+        self.rows: dict[str, list[tuple[int, float, Estimate]]] = {s: [] for s in starts}
+        self.frames: Iterator[tuple[int, float, StreamingTracker, list[Estimate]]] = iter(())
+        self.tracker: StreamingTracker | None = None
+        self.time, self.done = -math.inf, False
+
+    def advance_to(self, t: float) -> None:
+        """Track frames until the last one is at or after `t` s (or the camera has no more)."""
+        while not self.done and self.time < t - 1e-9:
+            try:
+                i, self.time, self.tracker, estimates = next(self.frames)
+            except StopIteration:
+                self.done = True
+                return
+            for e in estimates:
+                self.rows[e.speaker].append((i, self.time, e))
+
+    def started(self, t: float) -> list[str]:
+        """The speakers with an estimate at or before `t` s."""
+        return [s for s, r in self.rows.items() if r and r[0][1] <= t + 1e-9]
+
+    def view(self, speaker: str) -> _Camera | None:
+        """The speaker's last estimates (enough to interpolate at the fused time) for the fusion."""
+        rows = self.rows.get(speaker)
+        if not rows:
+            return None
+        return _Camera.of(self.name, self.camera, tracks_of({speaker: rows[-3:]})[0], self.shift)
+
+    def recentre(self, speaker: str, head: np.ndarray, gate_px: float) -> None:
+        """Recentre the speaker's tracker on the projection of the fused face-box centre `head` (3,) m where
+        that lies inside the image and more than `gate_px` from the camera's last estimate."""
+        if self.tracker is None or speaker not in self.tracker.speakers or not self.rows[speaker]:
+            return
+        uv = np.asarray(self.camera.project(head), dtype=float)
+        inside = np.isfinite(uv).all() and 0 <= uv[0] <= self.camera.width - 1 and 0 <= uv[1] <= self.camera.height - 1
+        last = self.rows[speaker][-1][2]
+        if inside and math.hypot(uv[0] - last.u, uv[1] - last.v) > gate_px:
+            self.tracker.recentre(speaker, (float(uv[0]), float(uv[1])))
 
 
 FUSED_COLUMNS = ["frame", "time", "speaker", "x", "y", "z", "cameras", "state", "residual_px"]

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
@@ -71,9 +71,13 @@ class TrackerConfig:
     within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
     position is reported (see step 4 above).
     separation: identities through crossings: where two speakers' estimates come closer than separation x
-    the smaller initial face side, the one whose visual peak score fits its own recent scores less coasts
-    on its recent motion ("coast": no template update, no observer restart) until they part; 0 = off
-    (the default 1 was chosen on unseen validation scenes: docs/tracker.md).
+    the smaller initial face side, one of them (`coast_rule`) coasts on its recent motion ("coast": no
+    template update, no observer restart) until they part; 0 = off (the default 1 was chosen on unseen
+    validation scenes: docs/tracker.md).
+    coast_rule: which of two speakers on one person coasts: "appearance" (the one whose visual peak score
+    fits its own recent scores less) or "motion" (the one whose estimate lies farther from where its own
+    recent motion puts it, by more than MOTION_TIE face sides; appearance decides closer calls; the default,
+    chosen on validation scenes: docs/tracker.md).
     renew_edge_template: a speaker whose initial template square leaves the image (one who starts at the
     image edge: the template is partly padding) gets a new initial template, once, on the first frame its
     tracked square lies wholly inside the image while it is not coasting ("renew").
@@ -96,6 +100,7 @@ class TrackerConfig:
     observer: str = "stnet"
     agreement: float = 1.0
     separation: float = 1.0
+    coast_rule: Literal["appearance", "motion"] = "motion"
     renew_edge_template: bool = False
 
     @classmethod
@@ -121,6 +126,8 @@ class TrackerConfig:
             raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {self.observer!r}")
         if not self.separation >= 0:
             raise ValueError(f"separation: expected a factor >= 0 of the face side (0 = off), got {self.separation}")
+        if self.coast_rule not in ("appearance", "motion"):
+            raise ValueError(f"coast_rule: expected 'appearance' or 'motion', got {self.coast_rule!r}")
         if not self.agreement > 0:
             raise ValueError(f"agreement: expected a factor > 0 of the observed box side, got {self.agreement}")
 
@@ -130,7 +137,8 @@ class Estimate(NamedTuple):
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
     "update" or "reset"; "restart" when an external observer was restarted at the estimate, "coast" when the
     estimate is the speaker's motion while another speaker holds its place, "renew" when a template cut at
-    the image edge was taken again inside it; "track" when there is nothing to report."""
+    the image edge was taken again inside it, "recentre" when the crop was put where other cameras place
+    the speaker (`StreamingTracker.recentre`); "track" when there is nothing to report."""
 
     speaker: str
     u: float
@@ -153,6 +161,9 @@ HISTORY = 10
 """Frames of a speaker's recent positions and scores kept for its motion and appearance."""
 MAX_COAST_S = 1.5
 """A coasting speaker moves on its last velocity for at most this long (s), then holds."""
+MOTION_TIE = 0.5
+"""coast_rule "motion": estimates' distances from their predicted motion closer than this many face sides
+are a tie, which appearance decides."""
 
 
 @dataclass
@@ -171,6 +182,8 @@ class _Speaker:
     history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     """The last frames not coasted: (t s, u px, v px, visual peak score)."""
     coasting: bool = False
+    recentred: bool = False
+    """Whether `StreamingTracker.recentre` moved the crop since the last frame."""
     partial: bool = False
     """Whether the initial template's square left the image (and has not been renewed)."""
 
@@ -252,6 +265,24 @@ class StreamingTracker:
                                           (w, h), partial=not self._square_inside(centre, max(w, h)))
         self.last_image = image
 
+    def recentre(self, speaker: str, uv: tuple[float, float]) -> None:
+        """Put `speaker`'s next search crop at uv (u, v) px, where other evidence places it (the fused
+        point of several cameras: `stnet.multicam`): its template goes back to the initial one, its recent
+        motion is forgotten, an external observer restarts there, and its next estimate is tagged
+        "recentre"."""
+        if speaker not in self.speakers:
+            raise KeyError(f"speaker: {speaker!r} is not tracked; tracked: {', '.join(self.speakers) or 'none'}")
+        if not all(math.isfinite(c) for c in uv):
+            raise ValueError(f"uv: expected finite pixel coordinates, got {uv}")
+        state = self.speakers[speaker]
+        state.centre = (float(uv[0]), float(uv[1]))
+        state.template = state.initial
+        state.history.clear()
+        state.coasting, state.recentred = False, True
+        if state.observer is not None and self.last_image is not None:
+            w, h = state.size
+            state.observer.start(self.last_image, (uv[0] - w / 2, uv[1] - h / 2, w, h))
+
     def push_audio(self, samples: Any) -> int:
         """Append audio samples (M, S) float; returns the number of audio frames they completed."""
         return self.audio.push(torch.as_tensor(samples))
@@ -290,7 +321,7 @@ class StreamingTracker:
             uv = origins + position.double()
             tagged = [list(tags) for _ in ids]
             placed = [self._place(self.speakers[s], uv[i], seen[i], own[i], tagged[i]) for i, s in enumerate(ids)]
-            coast = self._conflicts(ids, [p for p, _ in placed], [self.last_peaks[s][0] for s in ids])
+            coast = self._conflicts(ids, [p for p, _ in placed], [self.last_peaks[s][0] for s in ids], t)
             out = []
             for i, s in enumerate(ids):
                 position_i, restart = placed[i]
@@ -304,19 +335,25 @@ class StreamingTracker:
                                         t, restart, coast[i]))
             return out
 
-    def _conflicts(self, ids: list[str], uv: list[Tensor], scores: list[float]) -> list[bool]:
-        """Which speakers coast this frame: of two estimates closer than `separation` x the smaller initial
-        face side (both on one person), the one whose visual peak score is lower against its own recent
-        scores (the speaker's appearance fits the place less) coasts on its motion."""
+    def _conflicts(self, ids: list[str], uv: list[Tensor], scores: list[float], t: float) -> list[bool]:
+        """Which speakers coast this frame at `t` s: of two estimates uv (2,) px closer than `separation` x
+        the smaller initial face side (both on one person), the one `coast_rule` picks coasts on its
+        motion: the one whose visual peak score is lower against its own recent scores (its appearance fits
+        the place less), or for "motion" first the one farther from its predicted position."""
         coast = [False] * len(ids)
         if self.config.separation <= 0:
             return coast
         states = [self.speakers[s] for s in ids]
         fit = [st.appearance(score) for st, score in zip(states, scores)]
+        stray = [float(torch.linalg.vector_norm(p - st.predict(t))) / st.scale for st, p in zip(states, uv)]
         for i in range(len(ids)):
             for j in range(i + 1, len(ids)):
                 near = self.config.separation * min(states[i].scale, states[j].scale)
-                if float(torch.linalg.vector_norm(uv[i] - uv[j])) < near:
+                if float(torch.linalg.vector_norm(uv[i] - uv[j])) >= near:
+                    continue
+                if self.config.coast_rule == "motion" and abs(stray[i] - stray[j]) > MOTION_TIE:
+                    coast[i if stray[i] > stray[j] else j] = True
+                else:
                     coast[i if fit[i] < fit[j] else j] = True
         return coast
 
@@ -383,6 +420,9 @@ class StreamingTracker:
             state.initial = state.template = self._embed([self._template_image(image, state.centre, state.scale)])
             state.partial = False
             tags.append("renew")
+        if state.recentred:
+            tags.append("recentre")
+            state.recentred = False
         (x, y, z), heard = self._world_point(speaker, uv, gcc, maps, t)
         if not heard:
             tags.append("no-depth")
@@ -512,11 +552,32 @@ def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mappi
     depths: (D,) metres, default `default_depths`. A frame that cannot be read reuses the previous one.
     on_frame(frame, tracker) is called after each tracked frame (e.g. to keep `tracker.last_maps`).
     """
-    starts = initial_boxes(sequence, cam) if init_boxes is None else {s: (0, b) for s, b in init_boxes.items()}
+    starts = start_boxes(sequence, cam, init_boxes)
+    rows: dict[str, list[tuple[int, float, Estimate]]] = {s: [] for s in starts}
+    for i, t, tracker, estimates in tracked_frames(model, sequence, cam, starts, depths, config, progress):
+        for e in estimates:
+            rows[e.speaker].append((i, t, e))
+        if on_frame is not None:
+            on_frame(i, tracker)
+    return tracks_of(rows)
+
+
+def start_boxes(sequence: Sequence, cam: str, init_boxes: Mapping[str, ImageBox] | None = None
+                ) -> dict[str, tuple[int, ImageBox]]:
+    """{speaker: (first frame, (x, y, w, h))}: `init_boxes` on frame 0, or `initial_boxes` when None."""
+    return initial_boxes(sequence, cam) if init_boxes is None else {s: (0, b) for s, b in init_boxes.items()}
+
+
+def tracked_frames(model: STNet, sequence: Sequence, cam: str, starts: Mapping[str, tuple[int, ImageBox]],
+                   depths: Any = None, config: TrackerConfig | None = None, progress: bool = True
+                   ) -> Iterator[tuple[int, float, StreamingTracker, list[Estimate]]]:
+    """`track_sequence` one frame at a time from `starts` (`start_boxes`): (frame index, time s, the
+    tracker, its estimates) for every frame with a tracked speaker, so that a caller may act on the
+    tracker between frames (several cameras in step: `stnet.multicam`). Raises ValueError at the end if no
+    frame could start a speaker."""
     tracker = StreamingTracker(model, sequence.rig, cam, default_depths(sequence, cam) if depths is None else depths,
                                config)
     times = sequence.frame_times(cam)
-    rows: dict[str, list[tuple[int, float, Estimate]]] = {s: [] for s in starts}
     fed, problem = 0, ""
     for i, t in enumerate(tqdm(times, desc=f"{sequence.name} {cam}", unit="frame", disable=not progress)):
         end = min(sequence.audio.num_samples, math.floor(t * tracker.audio.setup.fs + 1e-6))
@@ -528,15 +589,11 @@ def track_sequence(model: STNet, sequence: Sequence, cam: str, init_boxes: Mappi
             if s not in tracker.speakers and first <= i and shown is not None:
                 tracker.add_speaker(s, shown, box)
         if tracker.speakers:
-            for e in tracker.push_frame(image, float(t)):
-                rows[e.speaker].append((i, float(t), e))
-            if on_frame is not None:
-                on_frame(i, tracker)
+            yield i, float(t), tracker, tracker.push_frame(image, float(t))
     if not tracker.speakers:
         raise ValueError(f"{sequence.name} {cam}: no frame to start tracking on: none of the {len(times)} frames "
                          f"from the first initial box on is an RGB image of shape {tracker.image_shape}"
                          + (f" (first problem: {problem})" if problem else ""))
-    return [_track(s, r) for s, r in rows.items() if r]
 
 
 def _feed_audio(tracker: StreamingTracker, audio: AudioSource, start: int, stop: int, block: int = 16000) -> int:
@@ -572,6 +629,11 @@ def check_box(box: ImageBox, width: int, height: int) -> tuple[float, float, flo
         raise ValueError(f"box: expected (x, y, w, h) px with 0 < w <= {width}, 0 < h <= {height}, overlapping the "
                          f"{width}x{height} image, got {tuple(box)}")
     return x, y, w, h
+
+
+def tracks_of(rows: Mapping[str, list[tuple[int, float, Estimate]]]) -> list[Track]:
+    """One `Track` per speaker of {speaker: [(frame index, time s, Estimate)]}, those with rows."""
+    return [_track(s, r) for s, r in rows.items() if r]
 
 
 def _track(speaker: str, rows: list[tuple[int, float, Estimate]]) -> Track:

@@ -1,4 +1,4 @@
-"""Crops: one integer origin, exact back-mapping, mean-colour padding, templates."""
+"""Crops: one integer origin, exact back-mapping, mean-colour padding, templates with replicated edges."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stnet.crops import crop_origin, cut, mean_colour, search_crop, template
+from stnet.crops import crop_origin, cut, mean_colour, replicated, search_crop, template
 
 
 def test_crop_maps_back_exactly():
@@ -53,6 +53,21 @@ def test_template_shape_and_content():
     assert t.shape == (127, 127, 3)
     assert t[63, 63].tolist() == [255, 255, 255]
     assert t[63, 2].max() < 255  # the square is 40 wide: the sides are background
+
+
+@given(x=st.integers(-150, 500), y=st.integers(-150, 430), size=st.integers(1, 130))
+def test_template_window_outside_the_image_repeats_the_nearest_pixel(x, y, size):
+    """Each pixel of the window is the image pixel at its coordinates clipped into the image (a plain
+    loop's oracle); a window that misses the image is the mean colour."""
+    img = np.random.default_rng(1).integers(0, 256, (288, 360, 3), dtype=np.uint8)
+    window = replicated(img, (x, y), size)
+    assert window.shape == (size, size, 3)
+    if x + size <= 0 or y + size <= 0 or x >= 360 or y >= 288:
+        assert (window == np.round(mean_colour(img)).astype(np.uint8)).all()
+        return
+    rows = np.clip(np.arange(y, y + size), 0, 287)
+    cols = np.clip(np.arange(x, x + size), 0, 359)
+    assert np.array_equal(window, img[rows][:, cols])
 
 
 def test_bad_input():

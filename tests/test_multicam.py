@@ -194,7 +194,8 @@ def test_track_command_with_cameras_writes_the_fused_files(tmp_path, simulated, 
 
 def test_eval_fuse_adds_fused_rows_and_axis_errors(tmp_path, simulated, capsys):
     out = tmp_path / "eval"
-    assert main(["eval", str(simulated), "--methods", "stnet", "--fuse", "--out", str(out), "--json"]) == 0
+    assert main(["eval", str(simulated), "--methods", "stnet", "--fuse", "--feedback", "off", "--out", str(out),
+                 "--json"]) == 0
     doc = loads_strict((out / "results.json").read_text())
     methods = [(r["method"], r["camera"]) for r in doc["rows"]]
     assert methods == [("stnet", "cam1"), ("stnet", "cam2"), ("stnet-fused", "cam1"), ("stnet-fused", "cam2")]
@@ -203,6 +204,14 @@ def test_eval_fuse_adds_fused_rows_and_axis_errors(tmp_path, simulated, capsys):
         assert max(r["mae_x_m"], r["mae_y_m"], r["mae_z_m"]) <= r["mae_3d_m"] + 1e-9
     assert "mae_x_m" in doc["units"] and "stnet-fused" in doc["methods"]
     assert "### 3D error per axis (m)" in (out / "results.md").read_text()
+    # in step with feedback: with two cameras a fused point holds both, so nothing is recentred: the same rows
+    assert main(["eval", str(simulated), "--methods", "stnet", "--fuse", "--feedback", "on", "--out",
+                 str(tmp_path / "fb"), "--json"]) == 0
+    capsys.readouterr()
+    stepped = loads_strict((tmp_path / "fb" / "results.json").read_text())["rows"]
+    assert stepped[:len(doc["rows"])] == doc["rows"]
+    alone = [{**r, "method": "stnet-multicam"} for r in doc["rows"] if r["method"] == "stnet"]
+    assert stepped[len(doc["rows"]):] == alone  # each camera's own tracks, none recentred
 
 
 @pytest.mark.parametrize("name", ["../cam1", ".hidden", "a/b"])
@@ -211,3 +220,71 @@ def test_track_cameras_refuses_names_that_would_leave_the_output_folder(tmp_path
     assert main(["track", str(tmp_path), "--cameras", f"cam1,{name}", "--out", str(out)]) == 2
     assert "--cameras: expected a plain file or folder name" in capsys.readouterr().err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def three_cameras(tmp_path_factory):
+    from stnet.sim import simulate
+
+    root = tmp_path_factory.mktemp("three")
+    return simulate("sot-sit", 5, root, 0.6, workers=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from stnet.model import load_model
+
+    return load_model(None)
+
+
+def _same_tracks(a, b):
+    assert [t.speaker for t in a] == [t.speaker for t in b]
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.frames, y.frames)
+        np.testing.assert_array_equal(x.uv, y.uv)
+        np.testing.assert_array_equal(x.xyz, y.xyz)
+        assert x.state == y.state
+
+
+def test_cameras_in_step_without_feedback_are_the_fusion_of_the_single_tracks(three_cameras, shipped):
+    from stnet.data.av163 import read_av163_sequence
+    from stnet.multicam import track_cameras
+    from stnet.tracker import track_sequence
+
+    seq = read_av163_sequence(three_cameras)
+    result = track_cameras(shipped, seq, ["cam2", "cam1", "cam3"], fusion=FusionConfig(feedback=False),
+                           progress=False)
+    single = {c: track_sequence(shipped, seq, c, progress=False) for c in ("cam2", "cam1", "cam3")}
+    for c, tracks in single.items():
+        _same_tracks(result.single[c], tracks)
+    offline = fuse(single, seq.rig, {c: seq.frame_times(c) for c in single})
+    assert result.fused.reference == offline.reference == "cam2"
+    for x, y in zip(result.fused.tracks, offline.tracks, strict=True):
+        np.testing.assert_array_equal(x.frames, y.frames)
+        np.testing.assert_array_equal(x.xyz, y.xyz)
+        assert x.cameras == y.cameras and x.state == y.state
+    for c in single:
+        _same_tracks(result.fused.per_camera[c], offline.per_camera[c])
+
+
+def test_feedback_recentres_the_camera_that_lost_the_speaker(three_cameras, shipped):
+    """cam3 starts 70 px beside the face: cam1 and cam2 fix the talker, cam3 disagrees, and with feedback
+    its crop is put on the fused point's projection; the others are never moved."""
+    from stnet.data.av163 import read_av163_sequence
+    from stnet.multicam import track_cameras
+    from stnet.tracker import initial_boxes
+
+    seq = read_av163_sequence(three_cameras)
+    boxes = {c: {p: b for p, (_, b) in initial_boxes(seq, c).items()} for c in seq.cameras}
+    x, y, w, h = boxes["cam3"]["person1"]
+    boxes["cam3"]["person1"] = (x - 70.0, y, w, h)
+    face = seq.truth("cam3")["person1"].face_box
+    truth = face[:, :2] + face[:, 2:] / 2
+    runs = {on: track_cameras(shipped, seq, ["cam1", "cam2", "cam3"], boxes, fusion=FusionConfig(feedback=on),
+                              progress=False) for on in (False, True)}
+    tags = {c: [s for tr in runs[True].single[c] for s in tr.state if "recentre" in s.split("+")]
+            for c in ("cam1", "cam2", "cam3")}
+    assert tags["cam3"] and not tags["cam1"] and not tags["cam2"]
+    last = {on: r.single["cam3"][0] for on, r in runs.items()}
+    errors = {on: np.linalg.norm(t.uv[-5:] - truth[t.frames[-5:]], axis=1) for on, t in last.items()}
+    assert errors[True].max() < 10.0 < errors[False].min()

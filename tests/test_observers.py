@@ -149,10 +149,11 @@ def test_demo_verdict_line():
     assert "loses to" in worse
 
 
-def _tracker_with_two(model, rig, separation):
+def _tracker_with_two(model, rig, separation, coast_rule="appearance"):
     from stnet.tracker import StreamingTracker
     seq = BlobSequence(rig, frames=2)
-    tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(separation=separation, depth="dkmax"))
+    config = TrackerConfig(separation=separation, depth="dkmax", coast_rule=coast_rule)
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS, config)
     for k, name in enumerate(("a", "b")):
         c = seq.centres[0, k]
         tracker.add_speaker(name, seq.frame(CAM, 0), (c[0] - RADIUS, c[1] - RADIUS, 2 * RADIUS, 2 * RADIUS))
@@ -165,11 +166,32 @@ def test_the_speaker_whose_appearance_fits_less_coasts(model, rig):
         tracker.speakers["a"].remember(t, torch.tensor([100.0 + 10 * t, 50.0]), 2.0)
         tracker.speakers["b"].remember(t, torch.tensor([200.0, 50.0]), 4.0)
     same = [torch.tensor([150.0, 50.0]), torch.tensor([152.0, 50.0])]  # closer than 0.5 x 28 px
-    assert tracker._conflicts(["a", "b"], same, [2.0, 1.0]) == [False, True]  # b fits 1/4, a 2/2
-    assert tracker._conflicts(["a", "b"], same, [0.5, 4.0]) == [True, False]
+    assert tracker._conflicts(["a", "b"], same, [2.0, 1.0], 0.2) == [False, True]  # b fits 1/4, a 2/2
+    assert tracker._conflicts(["a", "b"], same, [0.5, 4.0], 0.2) == [True, False]
     apart = [torch.tensor([150.0, 50.0]), torch.tensor([180.0, 50.0])]
-    assert tracker._conflicts(["a", "b"], apart, [0.5, 4.0]) == [False, False]
-    assert _tracker_with_two(model, rig, 0.0)._conflicts(["a", "b"], same, [0.5, 4.0]) == [False, False]
+    assert tracker._conflicts(["a", "b"], apart, [0.5, 4.0], 0.2) == [False, False]
+    assert _tracker_with_two(model, rig, 0.0)._conflicts(["a", "b"], same, [0.5, 4.0], 0.2) == [False, False]
+
+
+def test_with_the_motion_rule_the_speaker_off_its_course_coasts(model, rig):
+    from stnet.tracker import MOTION_TIE
+    tracker = _tracker_with_two(model, rig, 0.5, "motion")
+    for k in range(5):  # a walks right 5 px a frame towards u = 150, b stands at u = 151; twins: same scores
+        tracker.speakers["a"].remember(k * 0.04, torch.tensor([125.0 + 5 * k, 50.0]), 2.0)
+        tracker.speakers["b"].remember(k * 0.04, torch.tensor([151.0, 50.0]), 2.0)
+    scale = tracker.speakers["a"].scale
+    # a at 150 is where its motion puts it, b 1 px from its spot: a tie, the appearance decides (b fits less)
+    assert tracker._conflicts(["a", "b"], [torch.tensor([150.0, 50.0]), torch.tensor([150.0, 50.0])],
+                              [2.0, 1.0], 0.2) == [False, True]
+    # both estimates went on with a to 175 (b was taken along): b strayed 24 px, a none, beyond the tie
+    assert 24.0 / scale > MOTION_TIE
+    together = [torch.tensor([175.0, 50.0]), torch.tensor([175.0, 50.0])]
+    assert tracker._conflicts(["a", "b"], together, [2.0, 2.0], 0.4) == [False, True]
+    # ... even where b's appearance fits better: the motion decides first
+    assert tracker._conflicts(["a", "b"], together, [1.0, 2.0], 0.4) == [False, True]
+    # the appearance rule would let a coast there
+    tracker.config = TrackerConfig(separation=0.5, depth="dkmax", coast_rule="appearance")
+    assert tracker._conflicts(["a", "b"], together, [1.0, 2.0], 0.4) == [True, False]
 
 
 def test_coasting_continues_the_recent_motion_then_holds(model, rig):
@@ -185,3 +207,5 @@ def test_coasting_continues_the_recent_motion_then_holds(model, rig):
 def test_separation_must_not_be_negative():
     with pytest.raises(ValueError, match="separation"):
         TrackerConfig(separation=-1.0)
+    with pytest.raises(ValueError, match="coast_rule"):
+        TrackerConfig(coast_rule="loudness")

@@ -179,6 +179,24 @@ def test_edge_template_is_renewed_once_inside(rig):
     np.testing.assert_array_equal(plain.uv[:marked.index(True) + 1], renewed.uv[:marked.index(True) + 1])
 
 
+def test_recentre_moves_the_next_crop_and_says_so(model, rig, seq):
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(depth="dkmax"))
+    box = seq.truth(CAM)["person1"].face_box[0]
+    tracker.add_speaker("p", seq.frame(CAM, 0), tuple(box))
+    state = tracker.speakers["p"]
+    state.template = torch.zeros_like(state.initial)  # as after a template update
+    tracker.recentre("p", (120.0, 90.0))
+    assert state.centre == (120.0, 90.0) and state.template is state.initial and not state.history
+    (e,) = tracker.push_frame(seq.frame(CAM, 1), float(seq.frame_times(CAM)[1]))
+    assert "recentre" in _tags(e.state)
+    (e,) = tracker.push_frame(seq.frame(CAM, 2), float(seq.frame_times(CAM)[2]))
+    assert "recentre" not in _tags(e.state)
+    with pytest.raises(KeyError, match="'q' is not tracked"):
+        tracker.recentre("q", (1.0, 1.0))
+    with pytest.raises(ValueError, match="uv"):
+        tracker.recentre("p", (float("nan"), 1.0))
+
+
 def test_box_outside_the_image_is_refused(model, rig, seq):
     tracker = StreamingTracker(model, rig, CAM, DEPTHS)
     with pytest.raises(ValueError, match="box"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from ..sim.pipeline import split_sequences
 from ..sim.splits import split_entries
 from ..strict_json import loads_strict, to_json
 from ..tracker import TrackerConfig
-from .track import add_tracker_options, tracker_config
+from .track import add_tracker_options, fusion_config, tracker_config
 
 QUICK_FRAMES, QUICK_LEAD = 100, 25
 """`--quick`: frames per view, and how many of them come before the view's first condition frame."""
@@ -43,7 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
     p.add_argument("--fuse", action="store_true",
                    help="also fuse each sequence's stnet tracks over its cameras into one 3D track per speaker "
-                        "(method stnet-fused, scored on every camera; needs stnet in --methods)")
+                        "(method stnet-fused, scored on every camera; with --feedback on also stnet-multicam, each "
+                        "camera's tracker recentred by the others; needs stnet in --methods)")
     add_tracker_options(p)
     p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
                    help="the paper's protocol on your copy of a real corpus (with --data): its test sequences, "
@@ -141,13 +143,14 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
     sources = args.sources or [args.split]
     views = select_views(load_sources(sources), args.cameras.split(",") if args.cameras else None, args.quick)
     rows, by_condition, stnet_runs = [], [], []
-    for r in runs(views, model, methods, config=config):
+    # fused_runs reads stnet_runs only once the single-camera runs are done (a generator starts on first use)
+    for r in itertools.chain(runs(views, model, methods, config=config),
+                             fused_runs(stnet_runs, model, fusion_config(args), config)):
         if args.fuse and r.method == "stnet":
             stnet_runs.append(r)
         rows.append(score(r.sequence, r.camera, r.tracks, r.method, r.truth))
         by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
                                          view_labels(r.sequence, r.camera))
-    rows += [score(f.sequence, f.camera, f.tracks, f.method, f.truth) for f in fused_runs(stnet_runs, config=config)]
     md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
           f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + _score_tables(rows, by_condition))
     return _write_results(args, out, md, {**metrics_document(rows), "conditions": by_condition}, rows)

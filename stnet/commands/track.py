@@ -19,7 +19,7 @@ from ..crops import ImageBox
 from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
 from ..evaluate import ground_truth
 from ..model import PAPER_THRESHOLDS, PRESETS, STNet, get_preset, load_model
-from ..multicam import track_cameras, write_fused_csv, write_fused_json
+from ..multicam import FusionConfig, track_cameras, write_fused_csv, write_fused_json
 from ..observers import OBSERVERS
 from ..plots import (
     MapRecorder,
@@ -77,6 +77,10 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
                    help="3D depth: ray = the audio along the camera ray through the estimate, smoothed by a 3D "
                         "Kalman filter (default); dkmax = the depth plane of the highest vgGCF peak (the paper)")
+    p.add_argument("--feedback", choices=("on", "off"), default="on" if FusionConfig.feedback else "off",
+                   help="with several cameras (track --cameras, eval --fuse): on = a camera whose estimate strays "
+                        "from the point the other cameras fix is recentred on it; off = each camera on its own, "
+                        f"fused afterwards (default {'on' if FusionConfig.feedback else 'off'}; docs/tracker.md)")
 
 
 def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConfig:
@@ -90,6 +94,11 @@ def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConf
     theta2 = base.theta2 if args.theta2 is None else args.theta2
     return dataclasses.replace(base, theta1=theta1, theta2=theta2, update_reset=args.update_reset, depth=args.depth,
                                observer=args.observer)
+
+
+def fusion_config(args: argparse.Namespace) -> FusionConfig:
+    """The `FusionConfig` of the options `add_tracker_options` added."""
+    return FusionConfig(feedback=args.feedback == "on")
 
 
 def open_sequence(spec: str) -> Sequence:
@@ -163,7 +172,7 @@ def run_cameras(args: argparse.Namespace) -> dict:
             raise ValueError(f"--cameras: {', '.join(missing)} not in the sequence; it has "
                              f"{', '.join(sequence.cameras)}")
         config = tracker_config(args, model)
-        result = track_cameras(model, sequence, cameras, config=config)
+        result = track_cameras(model, sequence, cameras, config=config, fusion=fusion_config(args))
         fused = result.fused
         meta = {"sequence": sequence.name, "cameras": cameras}
         files = [write_fused_csv(fused, tmp / "tracks3d.csv"), tmp / "tracks3d.schema.json",

@@ -10,7 +10,8 @@ docs/decisions.md, B10–B12):
   contains the enlarged box; pixels outside the image take the frame's mean colour (`stnet.crops.cut`);
 - the label is the face-box centre in crop pixels, (x + w/2 − o_u, y + h/2 − o_v), the tracker's centre;
 - the template is cut from the person's first annotated frame of that camera (the tracker's
-  initialisation, "frame start − 1"), and samples start at the next frame;
+  initialisation, "frame start − 1"; `stnet.crops.template`, edge pixels repeated outside the image), and
+  samples start at the next frame;
 - the audio input is the vgGCF of the same frame and crop, guided by the true face box, on the GCC of
   the m1 audio frames that end at the frame's timestamp (the tracker's window), search box
   (o_u, o_v, 120, 120).
