@@ -1,12 +1,13 @@
 """Tracker speed per video frame: audio (GCC-PHAT of 2 new audio frames), crops, visual branch, vgGCF and
-fusion for every speaker, template updates, 3D; one and two speakers, `lite` preset with random weights.
+fusion for every speaker, template updates, 3D; one and two speakers, `lite` preset with random weights,
+with STNet's own visual observer and with OpenCV's CSRT as the observer (`TrackerConfig.observer`).
 
 Frames are AV16.3-sized (360 x 288) noise images with a bright square per speaker, audio is 16-channel
 white noise; frames at 25 frames/s after 0.4 s of audio. Reported: the median and fastest per-frame time
 over ``--frames`` frames after ``--warmup``, the frames/s that gives, and the vgGCF and model shares
 (measured by timing those calls alone on the same inputs).
 
-    python -m benchmarks.bench_tracker [--threads 2] [--frames 50] [--speakers 1 2]
+    python -m benchmarks.bench_tracker [--threads 2] [--frames 50] [--speakers 1 2] [--observers stnet csrt]
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from avgeom import vggcf
 from benchmarks._timing import run_times
 from stnet.model import STNet
 from stnet.model.stnet import TemplateFeatures
+from stnet.observers import OBSERVERS
 from stnet.tracker import StreamingTracker, TrackerConfig
 
 FPS, CAM = 25.0, "cam1"
@@ -40,14 +42,14 @@ def _frames(n: int, rng: np.random.Generator) -> list[np.ndarray]:
 
 
 def bench(model: STNet, speakers: int, frames: int, warmup: int, update_reset: str,
-          depth: str = TrackerConfig.depth) -> dict[str, float]:
+          depth: str = TrackerConfig.depth, observer: str = TrackerConfig.observer) -> dict[str, float]:
     rig = avgeom.load_rig("av16.3")
     rng = np.random.default_rng(0)
     images = _frames(warmup + frames, rng)
     fs, offset = rig.fs, 0.4
     audio = (0.1 * rng.standard_normal((16, int(fs * (offset + (warmup + frames) / FPS + 0.1))))).astype(np.float32)
     depths = rig.depths("seq08", CAM)
-    config = TrackerConfig(update_reset=update_reset, depth=depth)  # type: ignore[arg-type]
+    config = TrackerConfig(update_reset=update_reset, depth=depth, observer=observer)  # type: ignore[arg-type]
     tracker = StreamingTracker(model, rig, CAM, depths, config)
     for s, box in zip(("p1", "p2"), ((120, 100, 30, 30), (220, 140, 30, 30)), strict=False):
         if len(tracker.speakers) < speakers:
@@ -83,19 +85,21 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=50)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--speakers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--observers", nargs="+", default=["stnet", "csrt"], choices=OBSERVERS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = STNet("lite")
     print(f"lite preset, random weights, {args.threads} threads, {args.frames} frames after {args.warmup}")
-    print("| speakers | update/reset | per frame median (min), ms | frames/s | per speaker-frame, ms | "
+    print("| observer | speakers | update/reset | per frame median (min), ms | frames/s | per speaker-frame, ms | "
           "vgGCF, ms | model, ms |")
-    print("|---|---|---|---|---|---|---|")
-    for n in args.speakers:
-        mode = "on" if n > 1 else "off"
-        r = bench(model, n, args.frames, args.warmup, mode)
-        print(f"| {n} | {mode} | {r['median_ms']:.1f} ({r['min_ms']:.1f}) | {r['fps']:.1f} | "
-              f"{r['median_ms'] / n:.1f} | {r['vggcf_ms']:.1f} | {r['model_ms']:.1f} |")
+    print("|---|---|---|---|---|---|---|---|")
+    for observer in args.observers:
+        for n in args.speakers:
+            mode = "on" if n > 1 else "off"
+            r = bench(model, n, args.frames, args.warmup, mode, observer=observer)
+            print(f"| {observer} | {n} | {mode} | {r['median_ms']:.1f} ({r['min_ms']:.1f}) | {r['fps']:.1f} | "
+                  f"{r['median_ms'] / n:.1f} | {r['vggcf_ms']:.1f} | {r['model_ms']:.1f} |")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ Per video frame at time t (seconds, audio clock) and per speaker:
 4. fuse: position (crop px; image position = crop origin + position) and quality q; with an external
    observer, its box centre is reported where STNet's own visual peak (the speaker's appearance)
    confirms it; where the peak is elsewhere the fused position is reported and the observer restarted at
-   the peak; without a visual peak (dark, occluded) the fused position is reported; the 3D position
+   the peak; without a visual peak (dark, occluded) the observer's box is still reported, until
+   `patience` frames in a row without a peak and with the fused position away from the box set the
+   observer aside (the crop then follows the fused position until a peak appears); the 3D position
    comes from the audio along the camera ray through it, smoothed by a 3D Kalman filter (`depth="ray"`,
    `stnet.depth.DepthTrack`), or is the image position back-projected at D_kmax, the depth of the vgGCF
    peak (`depth="dkmax"`, the paper); plus ``z_offset_m``;
@@ -70,6 +72,10 @@ class TrackerConfig:
     agreement: with an external observer, its box centre is reported while STNet's own visual peak lies
     within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
     position is reported (see step 4 above).
+    patience: with an external observer, after this many frames in a row in which nothing confirms its
+    box (no visual peak above θv, and the fused audio-visual position farther than agreement x its box
+    side), the observer is set aside: the crop follows the fused position (the audio pulls it) until a
+    visual peak appears, where the observer restarts ("restart"); 0 = never set aside.
     separation: identities through crossings: where two speakers' estimates come closer than separation x
     the smaller initial face side, one of them (`coast_rule`) coasts on its recent motion ("coast": no
     template update, no observer restart) until they part; 0 = off (the default 1 was chosen on unseen
@@ -99,6 +105,7 @@ class TrackerConfig:
     kalman: KalmanNoise = TRAINED
     observer: str = "stnet"
     agreement: float = 1.0
+    patience: int = 0
     separation: float = 1.0
     coast_rule: Literal["appearance", "motion"] = "motion"
     renew_edge_template: bool = False
@@ -130,6 +137,8 @@ class TrackerConfig:
             raise ValueError(f"coast_rule: expected 'appearance' or 'motion', got {self.coast_rule!r}")
         if not self.agreement > 0:
             raise ValueError(f"agreement: expected a factor > 0 of the observed box side, got {self.agreement}")
+        if not (isinstance(self.patience, int) and self.patience >= 0):
+            raise ValueError(f"patience: expected an integer >= 0 frames (0 = off), got {self.patience!r}")
 
 
 class Estimate(NamedTuple):
@@ -186,6 +195,10 @@ class _Speaker:
     """Whether `StreamingTracker.recentre` moved the crop since the last frame."""
     partial: bool = False
     """Whether the initial template's square left the image (and has not been renewed)."""
+    unconfirmed: int = 0
+    """Frames in a row in which nothing confirmed the external observer's box (`TrackerConfig.patience`)."""
+    set_aside: bool = False
+    """Whether the external observer is set aside (`TrackerConfig.patience`) until a peak appears."""
 
     @property
     def side(self) -> float:
@@ -282,6 +295,7 @@ class StreamingTracker:
         if state.observer is not None and self.last_image is not None:
             w, h = state.size
             state.observer.start(self.last_image, (uv[0] - w / 2, uv[1] - h / 2, w, h))
+            state.set_aside, state.unconfirmed = False, 0
 
     def push_audio(self, samples: Any) -> int:
         """Append audio samples (M, S) float; returns the number of audio frames they completed."""
@@ -358,9 +372,9 @@ class StreamingTracker:
         return coast
 
     def _observe(self, state: _Speaker, image: np.ndarray | None) -> ImageBox | None:
-        """The external observer's box in `image` (None without one, on a bad frame, or when it lost the
-        target); the next crop is centred on it."""
-        if state.observer is None or image is None:
+        """The external observer's box in `image` (None without one, on a bad frame, while it is set aside,
+        or when it lost the target); the next crop is centred on it."""
+        if state.observer is None or image is None or state.set_aside:
             return None
         box = state.observer.observe(image)
         if box is not None:
@@ -382,9 +396,16 @@ class StreamingTracker:
         peak = None if own is None else box_centre(own)
         if peak is not None and not (0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height):
             peak = None  # a peak on the crop's padding
+        if state.set_aside:
+            return self._clamped(uv, tags), peak  # the fused position; the observer restarts at a peak
         gate = self.config.agreement * state.side
         if seen is None or (peak is not None and math.dist(peak, box_centre(seen)) > gate):
             return self._clamped(uv, tags), peak  # the fused position; restart the observer at the peak
+        confirmed = peak is not None or math.dist((float(uv[0]), float(uv[1])), box_centre(seen)) <= gate
+        state.unconfirmed = 0 if confirmed else state.unconfirmed + 1
+        if 0 < self.config.patience <= state.unconfirmed:
+            state.set_aside, state.unconfirmed = True, 0
+            return self._clamped(uv, tags), None
         return self._clamped(torch.tensor(box_centre(seen), dtype=uv.dtype), tags), None
 
     def _clamped(self, uv: Tensor, tags: list[str]) -> Tensor:
@@ -414,6 +435,7 @@ class StreamingTracker:
         if restart is not None and state.observer is not None:
             w, h = state.size
             state.observer.start(image, (restart[0] - w / 2, restart[1] - h / 2, w, h))
+            state.set_aside, state.unconfirmed = False, 0
             tags.append("restart")
         if (self.config.renew_edge_template and state.partial and not coast
                 and self._square_inside(state.centre, state.scale)):

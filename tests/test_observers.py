@@ -3,6 +3,8 @@ calibrated thresholds (`stnet.calibration`, `stnet calibrate`)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -14,6 +16,7 @@ from stnet.commands import main
 from stnet.commands.demo import verdict
 from stnet.model import PAPER_THRESHOLDS, STNet, Thresholds, load_checkpoint, save_checkpoint
 from stnet.model.checkpoint import CheckpointError
+from stnet.model.presets import LITE
 from stnet.observers import CSRTObserver, clipped_box, make_observer
 from stnet.tracker import TrackerConfig, track_sequence
 from tests._scenes import CAM, DEPTHS, RADIUS, BlobSequence
@@ -80,6 +83,25 @@ def test_tracker_restarts_the_observer_where_the_peak_disagrees(model, rig):
     assert all("restart" in s for tr in tracks for s in tr.state)
 
 
+@pytest.mark.parametrize("patience", [0, 2])
+def test_an_observer_no_peak_confirms_is_set_aside(rig, monkeypatch, patience):
+    """With θv = inf there is never a visual peak, and with a tiny agreement the fused position never
+    confirms CSRT's box either: it is used for `patience` frames, then the observer is set aside (no more
+    calls); with patience 0 it never is."""
+    torch.manual_seed(0)
+    blind = STNet(LITE.replace(theta_v=math.inf))
+    calls = []
+    observe = CSRTObserver.observe
+    monkeypatch.setattr(CSRTObserver, "observe", lambda self, image: calls.append(id(self)) or observe(self, image))
+    seq = BlobSequence(rig, frames=6)
+    config = TrackerConfig(observer="csrt", agreement=1e-6, patience=patience)
+    tracks = track_sequence(blind, seq, CAM, depths=DEPTHS, config=config, progress=False)
+    observed = len(tracks[0].frames)  # every frame, the first one included
+    assert len(calls) == len(tracks) * (patience or observed)
+    with pytest.raises(ValueError, match="patience"):
+        TrackerConfig(patience=-1)
+
+
 @given(st.lists(st.tuples(st.floats(0, 1), st.booleans()), min_size=1, max_size=40), st.floats(0.05, 1),
        st.integers(1, 10))
 def test_lower_tail_threshold_equals_a_plain_loop(pairs, share, min_count):
@@ -139,6 +161,8 @@ def test_thresholds_paper_option_restores_the_paper(model, tmp_path):
     paper = tracker_config(p.parse_args(["--thresholds", "paper"]), calibrated)
     assert (paper.theta1, paper.theta2) == PAPER_THRESHOLDS and calibrated.config.theta_v == 0.3
     assert tracker_config(p.parse_args(["--theta2", "0.5"]), calibrated).theta2 == 0.5
+    options = tracker_config(p.parse_args(["--observer", "csrt", "--patience", "5"]), calibrated)
+    assert (options.observer, options.patience) == ("csrt", 5)
 
 
 def test_demo_verdict_line():

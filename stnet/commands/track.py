@@ -72,6 +72,10 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--observer", choices=OBSERVERS, default=TrackerConfig.observer,
                    help="visual observer: stnet = STNet's own visual branch, csrt = OpenCV's CSRT checked by it "
                         f"(default {TrackerConfig.observer}; docs/tracker.md)")
+    p.add_argument("--patience", type=int, default=TrackerConfig.patience,
+                   help="with --observer csrt: frames in a row with nothing confirming CSRT's box (no visual peak, "
+                        "the fused position away from it) before CSRT is set aside until a peak appears; 0 = never "
+                        f"(default {TrackerConfig.patience})")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
@@ -93,7 +97,7 @@ def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConf
     theta1 = base.theta1 if args.theta1 is None else args.theta1
     theta2 = base.theta2 if args.theta2 is None else args.theta2
     return dataclasses.replace(base, theta1=theta1, theta2=theta2, update_reset=args.update_reset, depth=args.depth,
-                               observer=args.observer)
+                               observer=args.observer, patience=args.patience)
 
 
 def fusion_config(args: argparse.Namespace) -> FusionConfig:
