@@ -6,6 +6,9 @@ takes it by default from an observer chosen here (`TrackerConfig.observer`):
 - ``"stnet"``: STNet's own visual branch, the peak of F^v in the search crop (the paper's VO);
 - ``"csrt"``: OpenCV's CSRT correlation-filter tracker (opencv-contrib), one per speaker, restarted by the
   tracker wherever the audio-visual estimate overrules it (`stnet.tracker`, docs/tracker.md).
+- ``"auto"``: CSRT while the tracker follows several speakers (its appearance model keeps identities
+  apart where people cross), STNet's own branch while it follows one (the audio-pulled crop finds a
+  speaker again who left the view, where CSRT stays on the background); chosen on validation scenes.
 
 An external observer follows `VisualObserver`: ``start(image, box)`` on the initial face box,
 ``observe(image)`` per frame (the face box, or None when it has lost the target), ``restart`` at a
@@ -21,7 +24,7 @@ import numpy as np
 
 from .crops import ImageBox
 
-OBSERVERS = ("stnet", "csrt")
+OBSERVERS = ("stnet", "csrt", "auto")
 """The observer names `TrackerConfig.observer` accepts."""
 
 
@@ -54,10 +57,11 @@ class CSRTObserver:
 
 
 def make_observer(name: str) -> VisualObserver | None:
-    """A new external observer by name, or None for ``"stnet"`` (the model's own visual branch)."""
+    """A new external observer by name (CSRT for ``"csrt"`` and ``"auto"``), or None for ``"stnet"`` (the
+    model's own visual branch)."""
     if name not in OBSERVERS:
         raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {name!r}")
-    return CSRTObserver() if name == "csrt" else None
+    return None if name == "stnet" else CSRTObserver()
 
 
 def clipped_box(box: ImageBox, width: int, height: int) -> tuple[int, int, int, int]:

@@ -68,7 +68,8 @@ class TrackerConfig:
     plane of the highest vgGCF peak, the paper). mouth_offset_m: for "ray", the sound source's world z
     relative to the tracked face-box centre (tuned on the training split). kalman: the filter's noise
     levels (`stnet.kalman.TRAINED`).
-    observer: where O_t comes from (`stnet.observers`): "stnet" (the model's visual branch) or "csrt".
+    observer: where O_t comes from (`stnet.observers`): "stnet" (the model's visual branch), "csrt", or
+    "auto" (CSRT while several speakers are tracked, the visual branch while one is).
     agreement: with an external observer, its box centre is reported while STNet's own visual peak lies
     within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
     position is reported (see step 4 above).
@@ -103,7 +104,7 @@ class TrackerConfig:
     depth: Literal["ray", "dkmax"] = "ray"
     mouth_offset_m: float = MOUTH_OFFSET_M
     kalman: KalmanNoise = TRAINED
-    observer: str = "stnet"
+    observer: str = "auto"
     agreement: float = 1.0
     patience: int = 0
     separation: float = 1.0
@@ -199,6 +200,8 @@ class _Speaker:
     """Frames in a row in which nothing confirmed the external observer's box (`TrackerConfig.patience`)."""
     set_aside: bool = False
     """Whether the external observer is set aside (`TrackerConfig.patience`) until a peak appears."""
+    idle: bool = False
+    """Whether observer "auto" left the external observer unused (one speaker tracked) since its start."""
 
     @property
     def side(self) -> float:
@@ -374,8 +377,16 @@ class StreamingTracker:
     def _observe(self, state: _Speaker, image: np.ndarray | None) -> ImageBox | None:
         """The external observer's box in `image` (None without one, on a bad frame, while it is set aside,
         or when it lost the target); the next crop is centred on it."""
-        if state.observer is None or image is None or state.set_aside:
+        if not self._external(state):
+            state.idle = state.observer is not None
             return None
+        if image is None or state.set_aside:
+            return None
+        assert state.observer is not None
+        if state.idle:  # "auto" with a second speaker now: start again where the speaker is
+            w, h = state.size
+            state.observer.start(image, (state.centre[0] - w / 2, state.centre[1] - h / 2, w, h))
+            state.idle = False
         box = state.observer.observe(image)
         if box is not None:
             state.size = (box[2], box[3])
@@ -391,7 +402,7 @@ class StreamingTracker:
         observer (None: keep it)."""
         if own is None and seen is None:
             tags.append("no-face")
-        if state.observer is None or "bad-frame" in tags:
+        if not self._external(state) or "bad-frame" in tags:
             return self._clamped(uv, tags), None
         peak = None if own is None else box_centre(own)
         if peak is not None and not (0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height):
@@ -473,6 +484,11 @@ class StreamingTracker:
         return xyz.tolist(), trusted
 
     # --- helpers ------------------------------------------------------------------------------------------
+    def _external(self, state: _Speaker) -> bool:
+        """Whether the speaker's external observer is used this frame (observer "auto": only while several
+        speakers are tracked)."""
+        return state.observer is not None and (self.config.observer != "auto" or len(self.speakers) > 1)
+
     def _update_reset(self) -> bool:
         mode = self.config.update_reset
         return mode == "on" or (mode == "auto" and len(self.speakers) > 1)

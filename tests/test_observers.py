@@ -18,8 +18,8 @@ from stnet.model import PAPER_THRESHOLDS, STNet, Thresholds, load_checkpoint, sa
 from stnet.model.checkpoint import CheckpointError
 from stnet.model.presets import LITE
 from stnet.observers import CSRTObserver, clipped_box, make_observer
-from stnet.tracker import TrackerConfig, track_sequence
-from tests._scenes import CAM, DEPTHS, RADIUS, BlobSequence
+from stnet.tracker import StreamingTracker, TrackerConfig, track_sequence
+from tests._scenes import CAM, DEPTHS, FS, RADIUS, BlobSequence
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +81,41 @@ def test_tracker_restarts_the_observer_where_the_peak_disagrees(model, rig):
     tight = TrackerConfig(observer="csrt", agreement=1e-6)  # the peak never lies exactly on CSRT's centre
     tracks = track_sequence(model, seq, CAM, depths=DEPTHS, config=tight, progress=False)
     assert all("restart" in s for tr in tracks for s in tr.state)
+
+
+def test_auto_observer_is_csrt_for_several_speakers_and_stnet_for_one(model, rig):
+    seq = BlobSequence(rig, frames=5)
+
+    def run(observer, init=None):
+        return track_sequence(model, seq, CAM, init, DEPTHS, TrackerConfig(observer=observer), progress=False)
+
+    c0 = seq.centres[0, 0]
+    one = {"person1": (c0[0] - RADIUS, c0[1] - RADIUS, 2 * RADIUS, 2 * RADIUS)}
+    for auto, other in [(run("auto"), run("csrt")), (run("auto", one), run("stnet", one))]:
+        assert [t.speaker for t in auto] == [t.speaker for t in other]
+        for a, b in zip(auto, other):
+            np.testing.assert_array_equal(a.uv, b.uv)
+            assert a.state == b.state
+
+
+def test_auto_observer_starts_again_when_a_second_speaker_joins(model, rig, monkeypatch):
+    """One speaker: CSRT unused (no observe call); once a second joins, the first one's CSRT is started
+    again at its current position before it observes."""
+    seq = BlobSequence(rig, frames=4)
+    events = []
+    start, observe = CSRTObserver.start, CSRTObserver.observe
+    monkeypatch.setattr(CSRTObserver, "start",
+                        lambda self, image, box: events.append("start") or start(self, image, box))
+    monkeypatch.setattr(CSRTObserver, "observe", lambda self, image: events.append("observe") or observe(self, image))
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(observer="auto"))
+    boxes = [(c[0] - RADIUS, c[1] - RADIUS, 2 * RADIUS, 2 * RADIUS) for c in seq.centres[0]]
+    tracker.add_speaker("p1", seq.frame(CAM, 0), boxes[0])
+    tracker.push_audio(seq.audio.read(0, int(seq.times[2] * FS)))
+    tracker.push_frame(seq.frame(CAM, 1), float(seq.times[1]))
+    assert events == ["start"]
+    tracker.add_speaker("p2", seq.frame(CAM, 1), boxes[1])
+    tracker.push_frame(seq.frame(CAM, 2), float(seq.times[2]))
+    assert events == ["start", "start", "start", "observe", "observe"]  # p1 at add, p2 at add, p1 again
 
 
 @pytest.mark.parametrize("patience", [0, 2])

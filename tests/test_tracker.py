@@ -261,7 +261,8 @@ def test_sot_default_applies_no_update(model, seq, rig):
 def test_no_face_falls_back_to_the_search_box(model, seq, rig):
     blind = _stubbed(model, 0.96)
     blind.config = dataclasses.replace(blind.config, theta_v=1e9)  # O_t never found
-    t = track_sequence(blind, seq, CAM, depths=DEPTHS, progress=False)[0]
+    own = TrackerConfig(observer="stnet")  # without an external observer's box either
+    t = track_sequence(blind, seq, CAM, depths=DEPTHS, config=own, progress=False)[0]
     assert all("no-face" in _tags(s) for s in t.state) and np.isfinite(t.xyz).all()
 
 

@@ -152,7 +152,8 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
         by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
                                          view_labels(r.sequence, r.camera))
     md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
-          f"θ2 {config.theta2}, update/reset {config.update_reset}\n\n" + _score_tables(rows, by_condition))
+          f"θ2 {config.theta2}, update/reset {config.update_reset}, observer {config.observer}\n\n"
+          + _score_tables(rows, by_condition))
     return _write_results(args, out, md, {**metrics_document(rows), "conditions": by_condition}, rows)
 
 
@@ -170,7 +171,8 @@ def run_protocol(args: argparse.Namespace, methods: tuple[str, ...], model: STNe
     notes = [f"{v.name} {n}" for v in views for n in v.info.get("protocol_notes", [])]
     shifts = sorted({v.info["session_shift"] for v in views if v.info.get("session_shift")})
     md = (f"# {args.protocol} on {args.data}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
-          f"{config.update_reset}; session pixel shifts: {', '.join(shifts) or 'none found'}"
+          f"{config.update_reset}, observer {config.observer}; "
+          f"session pixel shifts: {', '.join(shifts) or 'none found'}"
           f"{'' if complete else '; part of the protocol (--sequences, --cameras or --max-frames)'}\n\n"
           + protocol_tables(args.protocol, rows, complete) + "\n\n" + method_legend(rows)
           + "".join(f"\n\nSync: {n}" for n in notes))

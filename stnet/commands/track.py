@@ -70,11 +70,13 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="weights: θ1, θ2, θv calibrated for the weights (`stnet calibrate`; default); paper: the "
                         f"paper's θ1 {PAPER_THRESHOLDS.theta1}, θ2 {PAPER_THRESHOLDS.theta2} and the preset's θv")
     p.add_argument("--observer", choices=OBSERVERS, default=TrackerConfig.observer,
-                   help="visual observer: stnet = STNet's own visual branch, csrt = OpenCV's CSRT checked by it "
+                   help="visual observer: stnet = STNet's own visual branch, csrt = OpenCV's CSRT checked by it, "
+                        "auto = csrt while several speakers are tracked and stnet while one is "
                         f"(default {TrackerConfig.observer}; docs/tracker.md)")
     p.add_argument("--patience", type=int, default=TrackerConfig.patience,
-                   help="with --observer csrt: frames in a row with nothing confirming CSRT's box (no visual peak, "
-                        "the fused position away from it) before CSRT is set aside until a peak appears; 0 = never "
+                   help="with --observer csrt or auto: frames in a row with nothing confirming CSRT's box (no "
+                        "visual peak, the fused position away from it) before CSRT is set aside until a peak "
+                        "appears; 0 = never "
                         f"(default {TrackerConfig.patience})")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
