@@ -295,10 +295,8 @@ class StreamingTracker:
         state.template = state.initial
         state.history.clear()
         state.coasting, state.recentred = False, True
-        if state.observer is not None and self.last_image is not None:
-            w, h = state.size
-            state.observer.start(self.last_image, (uv[0] - w / 2, uv[1] - h / 2, w, h))
-            state.set_aside, state.unconfirmed = False, 0
+        if self.last_image is not None:
+            self._start_observer(state, self.last_image, state.centre)
 
     def push_audio(self, samples: Any) -> int:
         """Append audio samples (M, S) float; returns the number of audio frames they completed."""
@@ -384,9 +382,7 @@ class StreamingTracker:
             return None
         assert state.observer is not None
         if state.idle:  # "auto" with a second speaker now: start again where the speaker is
-            w, h = state.size
-            state.observer.start(image, (state.centre[0] - w / 2, state.centre[1] - h / 2, w, h))
-            state.idle = False
+            self._start_observer(state, image, state.centre)
         box = state.observer.observe(image)
         if box is not None:
             state.size = (box[2], box[3])
@@ -407,11 +403,9 @@ class StreamingTracker:
         peak = None if own is None else box_centre(own)
         if peak is not None and not (0 <= peak[0] < self.camera.width and 0 <= peak[1] < self.camera.height):
             peak = None  # a peak on the crop's padding
-        if state.set_aside:
-            return self._clamped(uv, tags), peak  # the fused position; the observer restarts at a peak
         gate = self.config.agreement * state.side
         if seen is None or (peak is not None and math.dist(peak, box_centre(seen)) > gate):
-            return self._clamped(uv, tags), peak  # the fused position; restart the observer at the peak
+            return self._clamped(uv, tags), peak  # the fused position (also while set aside); restart at the peak
         confirmed = peak is not None or math.dist((float(uv[0]), float(uv[1])), box_centre(seen)) <= gate
         state.unconfirmed = 0 if confirmed else state.unconfirmed + 1
         if 0 < self.config.patience <= state.unconfirmed:
@@ -444,9 +438,7 @@ class StreamingTracker:
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
         if restart is not None and state.observer is not None:
-            w, h = state.size
-            state.observer.start(image, (restart[0] - w / 2, restart[1] - h / 2, w, h))
-            state.set_aside, state.unconfirmed = False, 0
+            self._start_observer(state, image, restart)
             tags.append("restart")
         if (self.config.renew_edge_template and state.partial and not coast
                 and self._square_inside(state.centre, state.scale)):
@@ -484,6 +476,18 @@ class StreamingTracker:
         return xyz.tolist(), trusted
 
     # --- helpers ------------------------------------------------------------------------------------------
+    def _start_observer(self, state: _Speaker, image: np.ndarray, centre: tuple[float, float]) -> None:
+        """(Re)start the speaker's external observer in `image` on a box of its last size centred at
+        `centre` (u, v) px; one not used now (observer "auto", one speaker) is started when next used."""
+        if state.observer is None:
+            return
+        if not self._external(state):
+            state.idle = True
+            return
+        w, h = state.size
+        state.observer.start(image, (centre[0] - w / 2, centre[1] - h / 2, w, h))
+        state.set_aside, state.unconfirmed, state.idle = False, 0, False
+
     def _external(self, state: _Speaker) -> bool:
         """Whether the speaker's external observer is used this frame (observer "auto": only while several
         speakers are tracked)."""
