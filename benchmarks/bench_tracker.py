@@ -1,13 +1,13 @@
 """Tracker speed per video frame: audio (GCC-PHAT of 2 new audio frames), crops, visual branch, vgGCF and
 fusion for every speaker, template updates, 3D; one and two speakers, `lite` preset with random weights,
-with STNet's own visual observer and with OpenCV's CSRT as the observer (`TrackerConfig.observer`).
+with each visual observer (`TrackerConfig.observer`: STNet's own, OpenCV's CSRT and KCF, and `auto`).
 
 Frames are AV16.3-sized (360 x 288) noise images with a bright square per speaker, audio is 16-channel
 white noise; frames at 25 frames/s after 0.4 s of audio. Reported: the median and fastest per-frame time
 over ``--frames`` frames after ``--warmup``, the frames/s that gives, and the vgGCF and model shares
 (measured by timing those calls alone on the same inputs).
 
-    python -m benchmarks.bench_tracker [--threads 2] [--frames 50] [--speakers 1 2] [--observers stnet csrt]
+    python -m benchmarks.bench_tracker [--threads 2] [--frames 50] [--speakers 1 2] [--observers stnet csrt kcf auto]
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=50)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--speakers", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--observers", nargs="+", default=["stnet", "csrt"], choices=OBSERVERS)
+    parser.add_argument("--observers", nargs="+", default=list(OBSERVERS), choices=OBSERVERS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)

@@ -6,17 +6,22 @@ takes it by default from an observer chosen here (`TrackerConfig.observer`):
 - ``"stnet"``: STNet's own visual branch, the peak of F^v in the search crop (the paper's VO);
 - ``"csrt"``: OpenCV's CSRT correlation-filter tracker (opencv-contrib), one per speaker, restarted by the
   tracker wherever the audio-visual estimate overrules it (`stnet.tracker`, docs/tracker.md).
+- ``"kcf"``: OpenCV's KCF the same way: an update costs a small fraction of CSRT's (0.36 ms against
+  38-40 ms on a validation face), so the tracker keeps its speed with several speakers, but it keeps
+  identities through crossings less well (docs/tracker.md).
 - ``"auto"``: CSRT while the tracker follows several speakers (its appearance model keeps identities
   apart where people cross), STNet's own branch while it follows one (the audio-pulled crop finds a
-  speaker again who left the view, where CSRT stays on the background); chosen on validation scenes.
+  speaker again who left the view, where CSRT stays on the background; CSRT keeps observing, unused,
+  so that it is current when a second speaker joins); chosen on validation scenes.
 
 An external observer follows `VisualObserver`: ``start(image, box)`` on the initial face box,
-``observe(image)`` per frame (the face box, or None when it has lost the target), ``restart`` at a
-box the tracker chose. Images are RGB (H, W, 3) uint8; boxes (x, y, w, h) px.
+``observe(image)`` per frame (the face box, or None when it has lost the target), ``start`` again at
+a box the tracker chose. Images are RGB (H, W, 3) uint8; boxes (x, y, w, h) px.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import cv2
@@ -24,7 +29,7 @@ import numpy as np
 
 from .crops import ImageBox
 
-OBSERVERS = ("stnet", "csrt", "auto")
+OBSERVERS = ("stnet", "csrt", "kcf", "auto")
 """The observer names `TrackerConfig.observer` accepts."""
 
 
@@ -36,32 +41,42 @@ class VisualObserver(Protocol):
     def observe(self, image: np.ndarray) -> ImageBox | None: ...
 
 
-class CSRTObserver:
-    """OpenCV's CSRT on one target; `start` again to restart it at another box."""
+OPENCV_TRACKERS: dict[str, Callable[[], cv2.Tracker]] = {"csrt": cv2.TrackerCSRT.create, "kcf": cv2.TrackerKCF.create}
+"""The OpenCV trackers an `OpenCVObserver` runs, by observer name (default parameters)."""
 
-    def __init__(self) -> None:
+
+class OpenCVObserver:
+    """One OpenCV tracker (`OPENCV_TRACKERS`: "csrt" or "kcf") on one target; `start` again to restart it
+    at another box."""
+
+    def __init__(self, kind: str = "csrt") -> None:
+        if kind not in OPENCV_TRACKERS:
+            raise ValueError(f"kind: expected one of {', '.join(OPENCV_TRACKERS)}, got {kind!r}")
+        self.kind = kind
         self._tracker: cv2.Tracker | None = None
 
     def start(self, image: np.ndarray, box: ImageBox) -> None:
         """(Re)initialise on `box` (x, y, w, h) px in `image`; a box partly outside is cut to the image."""
         h, w = image.shape[:2]
-        self._tracker = cv2.TrackerCSRT.create()
+        self._tracker = OPENCV_TRACKERS[self.kind]()
         self._tracker.init(_bgr(image), clipped_box(box, w, h))
 
     def observe(self, image: np.ndarray) -> ImageBox | None:
-        """The target's box in `image`, or None where CSRT reports a failure."""
+        """The target's box in `image`, or None where the tracker reports a failure."""
         if self._tracker is None:
-            raise RuntimeError("CSRTObserver.observe: call start first")
+            raise RuntimeError("OpenCVObserver.observe: call start first")
         ok, box = self._tracker.update(_bgr(image))
         return tuple(float(b) for b in box) if ok else None  # type: ignore[return-value]
 
 
 def make_observer(name: str) -> VisualObserver | None:
-    """A new external observer by name (CSRT for ``"csrt"`` and ``"auto"``), or None for ``"stnet"`` (the
-    model's own visual branch)."""
+    """A new external observer by name (CSRT for ``"csrt"`` and ``"auto"``, KCF for ``"kcf"``), or None
+    for ``"stnet"`` (the model's own visual branch)."""
     if name not in OBSERVERS:
         raise ValueError(f"observer: expected one of {', '.join(OBSERVERS)}, got {name!r}")
-    return None if name == "stnet" else CSRTObserver()
+    if name == "stnet":
+        return None
+    return OpenCVObserver("csrt" if name == "auto" else name)
 
 
 def clipped_box(box: ImageBox, width: int, height: int) -> tuple[int, int, int, int]:

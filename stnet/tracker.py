@@ -68,8 +68,9 @@ class TrackerConfig:
     plane of the highest vgGCF peak, the paper). mouth_offset_m: for "ray", the sound source's world z
     relative to the tracked face-box centre (tuned on the training split). kalman: the filter's noise
     levels (`stnet.kalman.TRAINED`).
-    observer: where O_t comes from (`stnet.observers`): "stnet" (the model's visual branch), "csrt", or
-    "auto" (CSRT while several speakers are tracked, the visual branch while one is).
+    observer: where O_t comes from (`stnet.observers`): "stnet" (the model's visual branch), "csrt", "kcf",
+    or "auto" (CSRT while several speakers are tracked, the visual branch while one is; CSRT keeps
+    observing then, unused, so that it is current when a second speaker joins).
     agreement: with an external observer, its box centre is reported while STNet's own visual peak lies
     within agreement x its box side of it; a peak farther away restarts the observer there, and the fused
     position is reported (see step 4 above).
@@ -200,8 +201,6 @@ class _Speaker:
     """Frames in a row in which nothing confirmed the external observer's box (`TrackerConfig.patience`)."""
     set_aside: bool = False
     """Whether the external observer is set aside (`TrackerConfig.patience`) until a peak appears."""
-    idle: bool = False
-    """Whether observer "auto" left the external observer unused (one speaker tracked) since its start."""
 
     @property
     def side(self) -> float:
@@ -374,20 +373,18 @@ class StreamingTracker:
 
     def _observe(self, state: _Speaker, image: np.ndarray | None) -> ImageBox | None:
         """The external observer's box in `image` (None without one, on a bad frame, while it is set aside,
-        or when it lost the target); the next crop is centred on it."""
-        if not self._external(state):
-            state.idle = state.observer is not None
+        when it lost the target, or while observer "auto" follows one speaker: its CSRT then keeps up
+        with the speaker unused, so that it is current when a second one joins); the next crop is centred
+        on it."""
+        if state.observer is None or image is None or state.set_aside:
             return None
-        if image is None or state.set_aside:
-            return None
-        assert state.observer is not None
-        if state.idle:  # "auto" with a second speaker now: start again where the speaker is
-            self._start_observer(state, image, state.centre)
         box = state.observer.observe(image)
         if box is not None:
             state.size = (box[2], box[3])
-            if not state.coasting:  # a coasting speaker's crop stays on its motion, not on the one it met
-                state.centre = box_centre(box)
+        if box is None or not self._external(state):
+            return None
+        if not state.coasting:  # a coasting speaker's crop stays on its motion, not on the one it met
+            state.centre = box_centre(box)
         return box
 
     # --- one speaker's result ----------------------------------------------------------------------------
@@ -478,15 +475,12 @@ class StreamingTracker:
     # --- helpers ------------------------------------------------------------------------------------------
     def _start_observer(self, state: _Speaker, image: np.ndarray, centre: tuple[float, float]) -> None:
         """(Re)start the speaker's external observer in `image` on a box of its last size centred at
-        `centre` (u, v) px; one not used now (observer "auto", one speaker) is started when next used."""
+        `centre` (u, v) px."""
         if state.observer is None:
-            return
-        if not self._external(state):
-            state.idle = True
             return
         w, h = state.size
         state.observer.start(image, (centre[0] - w / 2, centre[1] - h / 2, w, h))
-        state.set_aside, state.unconfirmed, state.idle = False, 0, False
+        state.set_aside, state.unconfirmed = False, 0
 
     def _external(self, state: _Speaker) -> bool:
         """Whether the speaker's external observer is used this frame (observer "auto": only while several

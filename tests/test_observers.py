@@ -17,7 +17,7 @@ from stnet.commands.demo import verdict
 from stnet.model import PAPER_THRESHOLDS, STNet, Thresholds, load_checkpoint, save_checkpoint
 from stnet.model.checkpoint import CheckpointError
 from stnet.model.presets import LITE
-from stnet.observers import CSRTObserver, clipped_box, make_observer
+from stnet.observers import OPENCV_TRACKERS, OpenCVObserver, clipped_box, make_observer
 from stnet.tracker import StreamingTracker, TrackerConfig, track_sequence
 from tests._scenes import CAM, DEPTHS, FS, RADIUS, BlobSequence
 
@@ -28,9 +28,10 @@ def model() -> STNet:
     return STNet("lite")
 
 
-def test_csrt_observer_follows_a_moving_blob(rig):
+@pytest.mark.parametrize("kind", sorted(OPENCV_TRACKERS))
+def test_opencv_observer_follows_a_moving_blob(rig, kind):
     seq = BlobSequence(rig, frames=8)
-    obs = CSRTObserver()
+    obs = OpenCVObserver(kind)
     c0 = seq.centres[0, 0]
     obs.start(seq.frame(CAM, 0), (c0[0] - RADIUS, c0[1] - RADIUS, 2 * RADIUS, 2 * RADIUS))
     for i in range(1, 8):
@@ -42,13 +43,17 @@ def test_csrt_observer_follows_a_moving_blob(rig):
 
 def test_observer_names():
     assert make_observer("stnet") is None
-    assert isinstance(make_observer("csrt"), CSRTObserver)
-    with pytest.raises(ValueError, match="observer: expected one of stnet, csrt"):
-        make_observer("kcf")
+    for name, kind in (("csrt", "csrt"), ("auto", "csrt"), ("kcf", "kcf")):
+        observer = make_observer(name)
+        assert isinstance(observer, OpenCVObserver) and observer.kind == kind
+    with pytest.raises(ValueError, match="observer: expected one of stnet, csrt, kcf, auto"):
+        make_observer("mosse")
+    with pytest.raises(ValueError, match="kind: expected one of csrt, kcf"):
+        OpenCVObserver("mosse")
     with pytest.raises(RuntimeError, match="call start first"):
-        CSRTObserver().observe(np.zeros((10, 10, 3), np.uint8))
+        OpenCVObserver().observe(np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(ValueError, match="observer: expected one of"):
-        TrackerConfig(observer="kcf")
+        TrackerConfig(observer="mosse")
     with pytest.raises(ValueError, match="agreement"):
         TrackerConfig(agreement=0.0)
 
@@ -63,11 +68,12 @@ def test_clipped_box_lies_inside_the_image(x, y, w, h):
     assert bx >= 0 and by >= 0 and bx + bw <= width and by + bh <= height and bw >= 4 and bh >= 4
 
 
-def test_tracker_with_csrt_observer_reports_its_box(model, rig):
-    """On blobs the untrained network's own peak is anywhere; where it confirms CSRT (agreement wide
-    enough to always hold) the estimate is CSRT's box centre, which follows the blob."""
+@pytest.mark.parametrize("observer", ["csrt", "kcf"])
+def test_tracker_with_an_opencv_observer_reports_its_box(model, rig, observer):
+    """On blobs the untrained network's own peak is anywhere; where it confirms the observer (agreement
+    wide enough to always hold) the estimate is the observer's box centre, which follows the blob."""
     seq = BlobSequence(rig, frames=6)
-    wide = TrackerConfig(observer="csrt", agreement=100.0)
+    wide = TrackerConfig(observer=observer, agreement=100.0)
     tracks = track_sequence(model, seq, CAM, depths=DEPTHS, config=wide, progress=False)
     for tr in tracks:
         k = int(tr.speaker[-1]) - 1
@@ -98,24 +104,24 @@ def test_auto_observer_is_csrt_for_several_speakers_and_stnet_for_one(model, rig
             assert a.state == b.state
 
 
-def test_auto_observer_starts_again_when_a_second_speaker_joins(model, rig, monkeypatch):
-    """One speaker: CSRT unused (no observe call); once a second joins, the first one's CSRT is started
-    again at its current position before it observes."""
+def test_auto_observer_keeps_up_while_one_speaker_is_tracked(model, rig, monkeypatch):
+    """One speaker: its CSRT observes every frame (unused), so that when a second speaker joins it is
+    current and goes on without a restart."""
     seq = BlobSequence(rig, frames=4)
     events = []
-    start, observe = CSRTObserver.start, CSRTObserver.observe
-    monkeypatch.setattr(CSRTObserver, "start",
+    start, observe = OpenCVObserver.start, OpenCVObserver.observe
+    monkeypatch.setattr(OpenCVObserver, "start",
                         lambda self, image, box: events.append("start") or start(self, image, box))
-    monkeypatch.setattr(CSRTObserver, "observe", lambda self, image: events.append("observe") or observe(self, image))
+    monkeypatch.setattr(OpenCVObserver, "observe", lambda self, image: events.append("observe") or observe(self, image))
     tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(observer="auto"))
     boxes = [(c[0] - RADIUS, c[1] - RADIUS, 2 * RADIUS, 2 * RADIUS) for c in seq.centres[0]]
     tracker.add_speaker("p1", seq.frame(CAM, 0), boxes[0])
     tracker.push_audio(seq.audio.read(0, int(seq.times[2] * FS)))
     tracker.push_frame(seq.frame(CAM, 1), float(seq.times[1]))
-    assert events == ["start"]
+    assert events == ["start", "observe"]
     tracker.add_speaker("p2", seq.frame(CAM, 1), boxes[1])
     tracker.push_frame(seq.frame(CAM, 2), float(seq.times[2]))
-    assert events == ["start", "start", "start", "observe", "observe"]  # p1 at add, p2 at add, p1 again
+    assert events == ["start", "observe", "start", "observe", "observe"]  # p2 starts; no restart of p1
 
 
 @pytest.mark.parametrize("patience", [0, 2])
@@ -126,8 +132,8 @@ def test_an_observer_no_peak_confirms_is_set_aside(rig, monkeypatch, patience):
     torch.manual_seed(0)
     blind = STNet(LITE.replace(theta_v=math.inf))
     calls = []
-    observe = CSRTObserver.observe
-    monkeypatch.setattr(CSRTObserver, "observe", lambda self, image: calls.append(id(self)) or observe(self, image))
+    observe = OpenCVObserver.observe
+    monkeypatch.setattr(OpenCVObserver, "observe", lambda self, image: calls.append(id(self)) or observe(self, image))
     seq = BlobSequence(rig, frames=6)
     config = TrackerConfig(observer="csrt", agreement=1e-6, patience=patience)
     tracks = track_sequence(blind, seq, CAM, depths=DEPTHS, config=config, progress=False)

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ..crops import ImageBox, box_centre
-from ..observers import CSRTObserver
+from ..observers import OpenCVObserver
 from ..tracks import Track
 
 
@@ -20,7 +20,7 @@ def track_csrt(frames: Iterable[np.ndarray], times: np.ndarray, init_box: ImageB
     x, y, w, h = (float(v) for v in init_box)
     if not (w >= 1 and h >= 1):
         raise ValueError(f"init_box: expected width and height >= 1 px, got {init_box}")
-    tracker = CSRTObserver()
+    tracker = OpenCVObserver("csrt")
     uv, states = [], []
     for i, frame in enumerate(frames):
         if i == 0:

@@ -71,6 +71,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                         f"paper's θ1 {PAPER_THRESHOLDS.theta1}, θ2 {PAPER_THRESHOLDS.theta2} and the preset's θv")
     p.add_argument("--observer", choices=OBSERVERS, default=TrackerConfig.observer,
                    help="visual observer: stnet = STNet's own visual branch, csrt = OpenCV's CSRT checked by it, "
+                        "kcf = OpenCV's KCF the same way (fast, weaker where people cross), "
                         "auto = csrt while several speakers are tracked and stnet while one is "
                         f"(default {TrackerConfig.observer}; docs/tracker.md)")
     p.add_argument("--patience", type=int, default=TrackerConfig.patience,
