@@ -434,7 +434,7 @@ class StreamingTracker:
                 state.centre = box_centre(face)
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
-        if restart is not None and state.observer is not None:
+        if restart is not None:  # only ever set for a speaker whose external observer is in use (`_place`)
             self._start_observer(state, image, restart)
             tags.append("restart")
         if (self.config.renew_edge_template and state.partial and not coast

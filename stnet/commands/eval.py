@@ -113,6 +113,12 @@ def _merge(args: argparse.Namespace, out: Path) -> dict:
     return _write_results(args, out, md, doc, rows)
 
 
+def _tracker_line(config: TrackerConfig) -> str:
+    """The results header's line on the STNet tracker's settings."""
+    return (f"STNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset {config.update_reset}, "
+            f"observer {config.observer}")
+
+
 def _score_tables(rows: list[dict], by_condition: list[dict]) -> str:
     """Markdown of score rows and per-condition rows: the overall tables, the 3D error per axis, the
     per-condition tables and the method legend."""
@@ -151,8 +157,7 @@ def _evaluate(args: argparse.Namespace, out: Path) -> dict:
         rows.append(score(r.sequence, r.camera, r.tracks, r.method, r.truth))
         by_condition += condition_scores(r.sequence, r.camera, r.tracks, r.method, r.truth,
                                          view_labels(r.sequence, r.camera))
-    md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\nSTNet tracker: θ1 {config.theta1}, "
-          f"θ2 {config.theta2}, update/reset {config.update_reset}, observer {config.observer}\n\n"
+    md = (f"# {', '.join(sources)}{' (quick)' if args.quick else ''}\n\n{_tracker_line(config)}\n\n"
           + _score_tables(rows, by_condition))
     return _write_results(args, out, md, {**metrics_document(rows), "conditions": by_condition}, rows)
 
@@ -170,8 +175,7 @@ def run_protocol(args: argparse.Namespace, methods: tuple[str, ...], model: STNe
     complete = args.sequences is None and args.cameras is None and args.max_frames is None
     notes = [f"{v.name} {n}" for v in views for n in v.info.get("protocol_notes", [])]
     shifts = sorted({v.info["session_shift"] for v in views if v.info.get("session_shift")})
-    md = (f"# {args.protocol} on {args.data}\n\nSTNet tracker: θ1 {config.theta1}, θ2 {config.theta2}, update/reset "
-          f"{config.update_reset}, observer {config.observer}; "
+    md = (f"# {args.protocol} on {args.data}\n\n{_tracker_line(config)}; "
           f"session pixel shifts: {', '.join(shifts) or 'none found'}"
           f"{'' if complete else '; part of the protocol (--sequences, --cameras or --max-frames)'}\n\n"
           + protocol_tables(args.protocol, rows, complete) + "\n\n" + method_legend(rows)
