@@ -135,6 +135,42 @@ def test_stages_hand_over_and_learn(data: tuple[Subset, Subset], tmp_path: Path)
         assert torch.equal(v, best_gcf.backbone.state_dict()[k])
 
 
+def test_stnet_stage_fine_tunes_a_whole_checkpoint(tmp_path: Path) -> None:
+    from stnet.model import save_checkpoint
+
+    seed_everything(5)
+    trained = STNet(TINY.replace(theta_v=7.5))  # a calibrated threshold is not a weight: it may differ
+    save_checkpoint(trained, tmp_path / "whole.safetensors")
+    net = build_task("stnet", TINY, DEFAULTS["stnet"], {"stnet": tmp_path / "whole.safetensors"}).network
+    assert all(torch.equal(v, trained.state_dict()[k]) for k, v in net.state_dict().items())
+    with pytest.raises(ValueError, match="not both"):
+        build_task("stnet", TINY, DEFAULTS["stnet"], {"stnet": tmp_path / "whole.safetensors", "visual": tmp_path})
+    save_checkpoint(STNet(TINY.replace(position_head="regress")), tmp_path / "other-head.safetensors")
+    with pytest.raises(Exception, match="configuration differs"):
+        build_task("stnet", TINY, DEFAULTS["stnet"], {"stnet": tmp_path / "other-head.safetensors"})
+
+
+def test_max_shift_keeps_the_face_near_the_crop_centre(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from argparse import ArgumentParser
+
+    from stnet.commands import train as train_command
+
+    seq = MovingFaceSequence("blob-d", seed=2)
+    centre = (TINY.crop_size - 1) / 2
+    near = make_shard(seq, "cam1", "person1", TINY, SampleConfig(max_shift=6.0), seed=1)["targets"]
+    anywhere = make_shard(seq, "cam1", "person1", TINY, SampleConfig(), seed=1)["targets"]
+    assert len(near) == len(anywhere) > 0
+    assert np.abs(near - centre).max() <= 6.0 + 1e-4 < np.abs(anywhere - centre).max()
+    captured: dict = {}
+    monkeypatch.setattr(train_command, "train", lambda *a, **k: captured.update(k) or {})
+    monkeypatch.setattr(train_command, "resolve_data", lambda items: [])
+    ap = ArgumentParser()
+    train_command.add_parser(ap.add_subparsers())
+    args = ap.parse_args(["train", "--data", "x", "--out", str(tmp_path), "--max-shift", "6", "--frame-step", "3"])
+    args.run(args)
+    assert captured["samples"] == SampleConfig(frame_step=3, max_shift=6.0)
+
+
 def test_stnet_loss_decreases(data: tuple[Subset, Subset], tmp_path: Path) -> None:
     _run("stnet", data, tmp_path, epochs=4, batch=4, optimizer="adam", lr=2e-2, step_size=None)
     log = json.loads((tmp_path / "log.json").read_text())

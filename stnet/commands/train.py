@@ -45,6 +45,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="validation split: random by frame (reference) or the last block of each shard")
     p.add_argument("--val-fraction", type=float, default=0.2, help="validation share (default 0.2)")
     p.add_argument("--frame-step", type=int, default=1, help="use every n-th annotated frame (default 1)")
+    p.add_argument("--max-shift", type=float, metavar="PX",
+                   help="crop origins keep the face centre within PX of the crop centre per axis (default: "
+                        "anywhere the enlarged face fits, the paper); the lite preset's position head reaches "
+                        "only about ±24.5 px (docs/training.md)")
     p.add_argument("--augment", action="store_true",
                    help="augment the training samples on the fly (translation, scale, template, colour, darkening, "
                         "blur, occlusion, look-alike distractors; the AugmentConfig defaults, docs/training.md); "
@@ -53,6 +57,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--got10k", metavar="ROOT", help="GOT-10k root: visual pre-training on its pairs instead")
     p.add_argument("--init-visual", metavar="CKPT", help="visual checkpoint for the stnet stage")
     p.add_argument("--init-gcfnet", metavar="CKPT", help="GCFNet checkpoint for the stnet stage")
+    p.add_argument("--init-stnet", metavar="CKPT",
+                   help="a whole STNet checkpoint (same preset) to fine-tune in the stnet stage, e.g. the "
+                        "shipped weights; instead of --init-visual/--init-gcfnet")
     p.add_argument("--workers", type=int, help="DataLoader worker processes (default 0)")
     p.add_argument("--device", help="cpu or cuda (default: cuda when available)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -77,10 +84,12 @@ def resolve_data(items: list[str]) -> list[Sequence]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Run the stages of `args`; returns the run summary."""
     stages = list(STAGES) if args.stage == "all" else [args.stage]
-    init = {k: v for k, v in (("visual", args.init_visual), ("gcfnet", args.init_gcfnet)) if v}
+    given = (("visual", args.init_visual), ("gcfnet", args.init_gcfnet), ("stnet", args.init_stnet))
+    init = {k: v for k, v in given if v}
     return train(stages, resolve_data(args.data), get_preset(args.preset),
                  args.out, seed=args.seed, resume=args.resume, split_mode=args.split, val_fraction=args.val_fraction,
-                 samples=SampleConfig(frame_step=args.frame_step), cache=args.cache, got10k=args.got10k,
+                 samples=SampleConfig(frame_step=args.frame_step, max_shift=args.max_shift), cache=args.cache,
+                 got10k=args.got10k,
                  settings={"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "workers": args.workers},
                  init=init, progress=not args.no_progress, device=args.device,
                  augment=AugmentConfig() if args.augment else None)

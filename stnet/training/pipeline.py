@@ -41,8 +41,9 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
 
     settings: StageSettings fields to override in every stage (epochs, batch, lr, workers; None values
     ignored). got10k: a GOT-10k root for the visual stage's pairs instead of the sequences' samples.
-    init: {"visual" | "gcfnet": checkpoint} for the stnet stage. augment: on-the-fly augmentation of the
-    training samples of every stage (`AugmentedSet`; never of the validation samples; None: off).
+    init: {"visual" | "gcfnet": checkpoint} for the stnet stage, or {"stnet": checkpoint} to fine-tune a
+    whole STNet there (then this run's own visual/gcfnet checkpoints are not used). augment: on-the-fly
+    augmentation of the training samples of every stage (`AugmentedSet`; never of the validation samples; None: off).
     Returns the run summary.
     """
     stages = [s for s in STAGES if s in set(stages)]
@@ -70,7 +71,7 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
         train_set, val_set = _stage_data(stage, data, train_idx, val_idx, config, got10k, seed)
         if augment is not None:
             train_set = AugmentedSet(train_set, augment, config.template_context, seed)
-        if stage == "stnet":
+        if stage == "stnet" and "stnet" not in init:
             for branch in ("visual", "gcfnet"):
                 if branch not in init and (out / branch / "best.safetensors").is_file():
                     init[branch] = out / branch / "best.safetensors"

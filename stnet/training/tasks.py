@@ -92,7 +92,8 @@ def build_task(stage: Stage, config: STNetConfig, settings: StageSettings, init:
                ) -> VisualTask | GCFNetTask | STNetTask:
     """The stage's task with a freshly initialised network (the reference's Xavier initialisation);
     for ``stnet``, `init` = {"visual": checkpoint, "gcfnet": checkpoint} of the pre-training stages
-    (either may be missing: that branch starts from scratch)."""
+    (either may be missing: that branch starts from scratch), or {"stnet": checkpoint}, a whole STNet to
+    fine-tune (every weight, heads included)."""
     if stage == "visual":
         return VisualTask(STNet(config), settings.r_pos)
     if stage == "gcfnet":
@@ -101,6 +102,11 @@ def build_task(stage: Stage, config: STNetConfig, settings: StageSettings, init:
         raise ValueError(f"stage: expected one of {STAGES}, got {stage!r}")
     network = STNet(config)
     init = init or {}
+    if "stnet" in init:
+        if len(init) > 1:
+            raise ValueError(f"init: a whole STNet ({init['stnet']}) or the pre-trained branches, not both: "
+                             f"got {sorted(init)}")
+        network.load_state_dict(_pretrained(init["stnet"], config, STNet, same_heads=True).state_dict())
     if "visual" in init:
         network.visual.load_state_dict(_pretrained(init["visual"], config, STNet).visual.state_dict())
     if "gcfnet" in init:  # conv1-conv6 only: the head is task-specific (docs/decisions.md, D5)
@@ -108,15 +114,18 @@ def build_task(stage: Stage, config: STNetConfig, settings: StageSettings, init:
     return STNetTask(network)
 
 
-def _pretrained(path: Path, config: STNetConfig, kind: type[STNet] | type[GCFNet]) -> STNet | GCFNet:
-    """A pre-training stage's checkpoint for the stnet stage: the same preset and model type, and branch
-    settings equal to `config`'s (the heads, which the stnet stage trains afresh, may differ)."""
+def _pretrained(path: Path, config: STNetConfig, kind: type[STNet] | type[GCFNet],
+                same_heads: bool = False) -> STNet | GCFNet:
+    """A checkpoint for the stnet stage: the same preset and model type, and settings equal to `config`'s
+    except the tracker's visual threshold theta_v (calibrated per weights) and, unless `same_heads`, the
+    heads (which the stnet stage trains afresh from a pre-training stage)."""
     model = load_checkpoint(path, preset=config.name)
     if not isinstance(model, kind):
         raise CheckpointError(f"{path}: holds a {type(model).__name__}, expected a {kind.__name__}")
-    heads = {"position_head": config.position_head}
-    if model.config.replace(**heads) != config:
-        raise CheckpointError(f"{path}: its {config.name} configuration differs from the model's beyond the heads")
+    free = {"theta_v": config.theta_v, **({} if same_heads else {"position_head": config.position_head})}
+    if model.config.replace(**free) != config:
+        differ = "" if same_heads else " beyond the heads"
+        raise CheckpointError(f"{path}: its {config.name} configuration differs from the model's{differ}")
     return model
 
 
