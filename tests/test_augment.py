@@ -83,6 +83,16 @@ def test_translation_moves_the_label_with_the_face() -> None:
     assert moved >= 30
 
 
+def test_translation_can_keep_the_face_near_the_crop_centre() -> None:
+    item = synthetic(x0=40, y0=35)  # face centre (55, 53), within 7 px of the crop centre 59.5
+    centre = (S - 1) / 2
+    kept = [run(item, seed, shift_p=1.0, shift_keep=10.0)["target"].numpy() for seed in SEEDS]
+    free = [run(item, seed, shift_p=1.0)["target"].numpy() for seed in SEEDS]
+    assert max(np.abs(t - centre).max() for t in kept) <= 10.0
+    assert max(np.abs(t - centre).max() for t in free) > 10.0
+    assert sum(bool(np.any(t != item["target"].numpy())) for t in kept) >= 30  # it still moves the face
+
+
 def test_translation_moves_the_gcf_by_whole_cells() -> None:
     item = synthetic()
     old = item["gcf"].numpy()
@@ -262,6 +272,7 @@ def test_cli_flag() -> None:
 @pytest.mark.parametrize(("changes", "field"), [
     ({"shift_p": 1.5}, "AugmentConfig.shift_p"),
     ({"scale_max": 0.5}, "AugmentConfig.scale_max"),
+    ({"shift_keep": -1.0}, "AugmentConfig.shift_keep"),
     ({"dark_gain": (0.3, 0.1)}, "AugmentConfig.dark_gain"),
     ({"dark_gain": (0.0, 0.1)}, "AugmentConfig.dark_gain"),
     ({"occlusion_side": (0.5, 1.0)}, "AugmentConfig.occlusion_side"),

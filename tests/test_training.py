@@ -166,9 +166,11 @@ def test_max_shift_keeps_the_face_near_the_crop_centre(tmp_path: Path, monkeypat
     monkeypatch.setattr(train_command, "resolve_data", lambda items: [])
     ap = ArgumentParser()
     train_command.add_parser(ap.add_subparsers())
-    args = ap.parse_args(["train", "--data", "x", "--out", str(tmp_path), "--max-shift", "6", "--frame-step", "3"])
+    args = ap.parse_args(["train", "--data", "x", "--out", str(tmp_path), "--max-shift", "6", "--frame-step", "3",
+                          "--augment"])
     args.run(args)
     assert captured["samples"] == SampleConfig(frame_step=3, max_shift=6.0)
+    assert captured["augment"].shift_keep == 6.0  # the translation keeps the faces as near
 
 
 def test_stnet_loss_decreases(data: tuple[Subset, Subset], tmp_path: Path) -> None:

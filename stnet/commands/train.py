@@ -92,4 +92,4 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                  got10k=args.got10k,
                  settings={"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "workers": args.workers},
                  init=init, progress=not args.no_progress, device=args.device,
-                 augment=AugmentConfig() if args.augment else None)
+                 augment=AugmentConfig(shift_keep=args.max_shift) if args.augment else None)

@@ -71,7 +71,9 @@ class AugmentConfig:
     """Probabilities (``*_p``, in [0, 1]) and ranges of the augmentations (module docstring); the
     defaults are the ``stnet train --augment`` preset.
 
-    shift_max: largest translation per axis, px (drawn in whole vgGCF grid cells); scale_max: the crop's
+    shift_max: largest translation per axis, px (drawn in whole vgGCF grid cells); shift_keep: if set,
+    only translations that leave the face centre within this many px of the crop centre per axis (the
+    samples' ``max_shift``, so the face stays where the position head reaches); scale_max: the crop's
     scale factor is log-uniform in [1/scale_max, scale_max]; template_scale_max, template_shift_max: the
     same for the template (factor; px per axis, uniform). brightness, contrast, saturation, colour_cast:
     factors uniform in [1 − x, 1 + x] (colour_cast per channel). dark_gain: (low, high) gain,
@@ -89,6 +91,7 @@ class AugmentConfig:
     scale_max: float = 1.25
     shift_p: float = 0.5
     shift_max: float = 24.0
+    shift_keep: float | None = None
     distractor_p: float = 0.2
     distractor_scale: tuple[float, float] = (0.85, 1.15)
     occlusion_p: float = 0.2
@@ -112,6 +115,9 @@ class AugmentConfig:
             where = f"AugmentConfig.{name}"
             if name.endswith("_p"):
                 real_field(value, where, 0.0, 1.0)
+            elif name == "shift_keep":
+                if value is not None:
+                    real_field(value, where, 0.0, 120.0)
             elif name in _BOUNDS:
                 real_field(value, where, *_BOUNDS[name])
             else:
@@ -172,7 +178,7 @@ def augment_sample(item: dict[str, Any], config: AugmentConfig, template_context
     if (r := next(streams)).random() < c.scale_p:
         crop, gcf, size = _scale(crop, gcf, target, size, c.scale_max, r)
     if (r := next(streams)).random() < c.shift_p:
-        crop, gcf, target = _shift(crop, gcf, target, size, c.shift_max, r)
+        crop, gcf, target = _shift(crop, gcf, target, size, c.shift_max, c.shift_keep, r)
     face = (target[0] - size[0] / 2, target[1] - size[1] / 2, size[0], size[1])
     if (r := next(streams)).random() < c.distractor_p:
         crop = _distractor(crop, source, face, template_context, c.distractor_scale, r)
@@ -262,7 +268,7 @@ def _translate(a: np.ndarray, du: int, dv: int, fill: Any) -> np.ndarray:
 
 
 def _shift(crop: np.ndarray, gcf: np.ndarray | None, target: np.ndarray, size: np.ndarray, largest: float,
-           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+           keep: float | None, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     s = crop.shape[0]
     step = grid_spacing(s, gcf.shape[-1]) if gcf is not None else 1.0
     grown = enlarged_box((target[0] - size[0] / 2, target[1] - size[1] / 2, size[0], size[1]), s - 2)
@@ -270,9 +276,12 @@ def _shift(crop: np.ndarray, gcf: np.ndarray | None, target: np.ndarray, size: n
         return crop, gcf, target
     cells = np.arange(-math.floor(largest / step), math.floor(largest / step) + 1)
     moves = []
-    for start, side in ((grown[0], grown[2]), (grown[1], grown[3])):  # the enlarged face stays in [0, s - 1]
+    for axis, (start, side) in enumerate(((grown[0], grown[2]), (grown[1], grown[3]))):
         d = np.rint(cells * step)
-        ok = cells[(d >= -start) & (d <= s - 1 - start - side)]
+        fits = (d >= -start) & (d <= s - 1 - start - side)  # the enlarged face stays in [0, s - 1]
+        if keep is not None:  # and its centre within `keep` px of the crop centre
+            fits &= np.abs(target[axis] + d - (s - 1) / 2) <= keep
+        ok = cells[fits]
         moves.append(int(rng.choice(ok)) if ok.size else 0)
     (ku, kv), (du, dv) = moves, (round(moves[0] * step), round(moves[1] * step))
     crop = _translate(crop, du, dv, np.round(crop.reshape(-1, 3).mean(0)).astype(np.uint8))
