@@ -202,6 +202,9 @@ def test_bad_inputs(tmp_path: Path) -> None:
         cache_sequences([MovingFaceSequence(faces=False)], tmp_path, TINY)
     with pytest.raises(ValueError, match="no sequences"):
         train(["stnet"], [], TINY, tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"init stnet: .*no such checkpoint"):
+        train(["stnet"], [MovingFaceSequence()], TINY, tmp_path / "run", init={"stnet": tmp_path / "none"})
+    assert not (tmp_path / "run").exists()  # it stops before making any sample
     empty = tmp_path / "empty"
     empty.mkdir()
     from stnet.commands.train import resolve_data

@@ -48,7 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-shift", type=float, metavar="PX",
                    help="crop origins keep the face centre within PX of the crop centre per axis (default: "
                         "anywhere the enlarged face fits, the paper); the lite preset's position head reaches "
-                        "only about ±24.5 px (docs/training.md)")
+                        "only the middle of the crop (docs/training.md)")
     p.add_argument("--augment", action="store_true",
                    help="augment the training samples on the fly (translation, scale, template, colour, darkening, "
                         "blur, occlusion, look-alike distractors; the AugmentConfig defaults, docs/training.md); "

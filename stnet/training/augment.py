@@ -61,7 +61,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     "occlusion_side": (0.0, 0.95), "distractor_scale": (0.25, 4.0)}
 _PAIRS: dict[str, tuple[float, float]] = {"dark_noise": (0.0, 50.0)}
 _BOUNDS: dict[str, tuple[float, float, str]] = {
-    "shift_max": (0.0, 120.0, "[]"), "scale_max": (1.0, 4.0, "[]"), "template_scale_max": (1.0, 2.0, "[]"),
+    "shift_max": (0.0, 120.0, "[]"), "shift_keep": (0.0, 120.0, "[]"),
+    "scale_max": (1.0, 4.0, "[]"), "template_scale_max": (1.0, 2.0, "[]"),
     "template_shift_max": (0.0, 32.0, "[]"), "brightness": (0.0, 1.0, "[)"), "contrast": (0.0, 1.0, "[)"),
     "saturation": (0.0, 1.0, "[]"), "colour_cast": (0.0, 1.0, "[)"), "motion_share": (0.0, 1.0, "[]")}
 
@@ -113,11 +114,10 @@ class AugmentConfig:
         for f in fields(self):
             name, value = f.name, getattr(self, f.name)
             where = f"AugmentConfig.{name}"
+            if value is None and f.default is None:  # an optional setting left off
+                continue
             if name.endswith("_p"):
                 real_field(value, where, 0.0, 1.0)
-            elif name == "shift_keep":
-                if value is not None:
-                    real_field(value, where, 0.0, 120.0)
             elif name in _BOUNDS:
                 real_field(value, where, *_BOUNDS[name])
             else:

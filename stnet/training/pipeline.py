@@ -54,6 +54,10 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
     sequences = list(sequences)
     if not sequences:
         raise ValueError("data: no sequences given")
+    init = {k: Path(v) for k, v in (init or {}).items()}
+    for branch, path in init.items():  # before the samples are made, which may take hours
+        if not path.is_file():
+            raise FileNotFoundError(f"init {branch}: {path}: no such checkpoint file")
     if pr.main:
         shards = cache_sequences(sequences, cache, config, samples, seed, progress)
     if pr.world > 1:
@@ -65,7 +69,6 @@ def train(stages: Iterable[Stage], sequences: Iterable[Sequence], config: STNetC
     summary: dict[str, Any] = {"samples": len(data), "train": len(train_idx), "validation": len(val_idx),
                                "split": split_mode, "shards": [str(s) for s in shards],
                                "augment": None if augment is None else asdict(augment), "stages": {}}
-    init = {k: Path(v) for k, v in (init or {}).items()}
     for stage in stages:
         stage_settings = with_overrides(DEFAULTS[stage], **dict(settings or {}))
         train_set, val_set = _stage_data(stage, data, train_idx, val_idx, config, got10k, seed)
