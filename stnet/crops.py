@@ -29,6 +29,11 @@ def box_centre(box: ImageBox) -> tuple[float, float]:
     return box[0] + box[2] / 2, box[1] + box[3] / 2
 
 
+def crop_centre(size: int) -> float:
+    """The centre px of a `size` crop in its own 0-based coordinates (both axes): (size − 1) / 2."""
+    return (size - 1) / 2
+
+
 def crop_origin(centre: tuple[float, float], size: int) -> tuple[int, int]:
     """Integer top-left (x, y) of the `size` crop centred on `centre` (u, v) pixels."""
     u, v = centre

@@ -89,6 +89,12 @@ class TrackerConfig:
     renew_edge_template: a speaker whose initial template square leaves the image (one who starts at the
     image edge: the template is partly padding) gets a new initial template, once, on the first frame its
     tracked square lies wholly inside the image while it is not coasting ("renew").
+    reacquire: re-acquisition of a lost speaker: after this many frames in a row without a face (neither
+    STNet's visual peak above θv nor an external observer's box: "no-face"), and again every this many
+    while it lasts, the speaker's template is searched for over the whole image (search crops tiling it);
+    the best peak above θv not within `separation` face sides of another tracked speaker becomes the
+    estimate and the next crop's centre ("reacquire"); 0 = off (the default 5 was chosen on validation
+    scenes: docs/tracker.md).
     """
 
     theta1: float = PAPER_THRESHOLDS.theta1
@@ -111,6 +117,7 @@ class TrackerConfig:
     separation: float = 1.0
     coast_rule: Literal["appearance", "motion"] = "motion"
     renew_edge_template: bool = False
+    reacquire: int = 5
 
     @classmethod
     def for_model(cls, model: STNet, **changes: Any) -> TrackerConfig:
@@ -141,12 +148,15 @@ class TrackerConfig:
             raise ValueError(f"agreement: expected a factor > 0 of the observed box side, got {self.agreement}")
         if not (isinstance(self.patience, int) and self.patience >= 0):
             raise ValueError(f"patience: expected an integer >= 0 frames (0 = off), got {self.patience!r}")
+        if not (isinstance(self.reacquire, int) and self.reacquire >= 0):
+            raise ValueError(f"reacquire: expected an integer >= 0 frames (0 = off), got {self.reacquire!r}")
 
 
 class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
-    "update" or "reset"; "restart" when an external observer was restarted at the estimate, "coast" when the
+    "update" or "reset"; "restart" when an external observer was restarted at the estimate, "reacquire" when
+    a lost speaker was found again elsewhere in the image (`TrackerConfig.reacquire`), "coast" when the
     estimate is the speaker's motion while another speaker holds its place, "renew" when a template cut at
     the image edge was taken again inside it, "recentre" when the crop was put where other cameras place
     the speaker (`StreamingTracker.recentre`); "track" when there is nothing to report."""
@@ -201,6 +211,8 @@ class _Speaker:
     """Frames in a row in which nothing confirmed the external observer's box (`TrackerConfig.patience`)."""
     set_aside: bool = False
     """Whether the external observer is set aside (`TrackerConfig.patience`) until a peak appears."""
+    lost: int = 0
+    """Frames in a row without a face ("no-face"; `TrackerConfig.reacquire`)."""
 
     @property
     def side(self) -> float:
@@ -339,15 +351,51 @@ class StreamingTracker:
             out = []
             for i, s in enumerate(ids):
                 position_i, restart = placed[i]
-                self.speakers[s].coasting = coast[i]
+                state = self.speakers[s]
+                state.coasting = coast[i]
+                state.lost = state.lost + 1 if "no-face" in tagged[i] else 0
                 if coast[i]:
-                    position_i, restart = self._clamp(self.speakers[s].predict(t)), None
+                    position_i, restart = self._clamp(state.predict(t)), None
                     tagged[i].append("coast")
-                else:
-                    self.speakers[s].remember(t, position_i, self.last_peaks[s][0])
+                elif self._lost_long(state, tagged[i]):
+                    others = [placed[j][0] for j in range(len(ids)) if j != i]
+                    found = self._scan(image, state, others)
+                    if found is not None:
+                        position_i = found
+                        restart = (float(found[0]), float(found[1])) if state.observer is not None else None
+                        state.history.clear()  # its motion so far led away from it
+                        tagged[i].append("reacquire")
+                if not coast[i]:
+                    state.remember(t, position_i, self.last_peaks[s][0])
                 out.append(self._finish(s, image, position_i, faces[i], maps[i], float(quality[i]), tagged[i], gcc,
                                         t, restart, coast[i]))
             return out
+
+    def _lost_long(self, state: _Speaker, tags: list[str]) -> bool:
+        """Whether the speaker is to be searched for over the whole image this frame (`reacquire`)."""
+        every = self.config.reacquire
+        return every > 0 and state.lost > 0 and state.lost % every == 0 and "bad-frame" not in tags
+
+    def _scan(self, image: np.ndarray, state: _Speaker, others: list[Tensor]) -> Tensor | None:
+        """The image position (2,) px where `state`'s template matches best over search crops tiling
+        `image`: the highest visual peak at or above θv that lies in the image and at least `separation` x
+        the speaker's face side from each of `others` (other speakers' estimates, (2,) px); None where
+        there is none."""
+        size = self.model.config.crop_size
+        centres = [(u, v) for v in _tiles(self.camera.height, size) for u in _tiles(self.camera.width, size)]
+        cuts = [search_crop(image, c, size) for c in centres]
+        crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
+        _, observation = self.model.observe(TemplateFeatures(state.template.expand(len(cuts), -1, -1, -1)), crops)
+        peaks = torch.tensor([o for _, o in cuts], dtype=torch.float64) + observation.center.double()
+        for i in torch.argsort(observation.score, descending=True).tolist():
+            if not bool(observation.found[i]):
+                break
+            u, v = float(peaks[i, 0]), float(peaks[i, 1])
+            inside = 0 <= u < self.camera.width and 0 <= v < self.camera.height
+            apart = self.config.separation * state.scale
+            if inside and all(float(torch.linalg.vector_norm(peaks[i] - o)) >= apart for o in others):
+                return peaks[i]
+        return None
 
     def _conflicts(self, ids: list[str], uv: list[Tensor], scores: list[float], t: float) -> list[bool]:
         """Which speakers coast this frame at `t` s: of two estimates uv (2,) px closer than `separation` x
@@ -434,7 +482,7 @@ class StreamingTracker:
                 state.centre = box_centre(face)
                 if self.config.reset_moves_output:
                     uv = torch.tensor(state.centre, dtype=torch.float64)
-        if restart is not None:  # only ever set for a speaker whose external observer is in use (`_place`)
+        if restart is not None:  # set for a speaker with an external observer (`_place`, a re-acquisition)
             self._start_observer(state, image, restart)
             tags.append("restart")
         if (self.config.renew_edge_template and state.partial and not coast
@@ -544,6 +592,14 @@ def _check_image(image: Any, shape: tuple[int, int, int]) -> None:
 
 
 # --- the model in two stages ---------------------------------------------------------------------------
+
+
+def _tiles(extent: int, size: int) -> list[float]:
+    """Centres (px) of `size` crops over [0, extent) px, at most size / 3 apart, so that every point lies
+    within size / 6 of one crop's centre (the visual peak of a face far from the centre is weak)."""
+    if extent <= size:
+        return [extent / 2]
+    return np.linspace(size / 2, extent - size / 2, math.ceil((extent - size) / (size / 3)) + 1).tolist()
 
 
 def _inference(model: STNet) -> Any:

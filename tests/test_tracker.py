@@ -197,6 +197,51 @@ def test_recentre_moves_the_next_crop_and_says_so(model, rig, seq):
         tracker.recentre("p", (float("nan"), 1.0))
 
 
+def _red_finder() -> STNet:
+    """A `lite` model whose visual observation is the red blob: max F^v = its pixel count in the crop, o_t
+    its centroid, found where more than 20 of its pixels are in the crop (an exact oracle for the tests)."""
+    torch.manual_seed(0)
+    finder = STNet("lite")
+    real = finder.observe
+
+    def observe(template, crops):
+        visual, observation = real(template, crops)
+        red = ((crops[:, 0] > 200) & (crops[:, 1] < 80)).double()  # (B, S, S)
+        count = red.sum((1, 2))
+        v, u = torch.meshgrid(*(torch.arange(crops.shape[-1], dtype=torch.float64),) * 2, indexing="ij")
+        centre = torch.stack([(red * u).sum((1, 2)), (red * v).sum((1, 2))], 1) / count.clamp(min=1)[:, None]
+        return visual, observation._replace(score=count, center=centre.float(), found=count > 20)
+
+    finder.observe = observe
+    return finder
+
+
+def test_a_lost_speaker_is_reacquired_over_the_whole_image(rig):
+    """A speaker who jumps farther than the search crop each frame is lost by the crop ("no-face");
+    `reacquire` finds it over the whole image, at the right place, and the scan respects other speakers."""
+    seq = BlobSequence(rig, frames=4, starts=((60.0, 60.0),), velocity=(90.0, 60.0))
+    finder, truth = _red_finder(), seq.centres[:, 0]
+    own = TrackerConfig(observer="stnet")
+    lost = track_sequence(finder, seq, CAM, depths=DEPTHS, config=own, progress=False)[0]
+    assert lost.frames.tolist() == [0, 1, 2, 3]  # frame 0: the blob is where it starts, in the crop
+    assert all("no-face" in _tags(s) and "reacquire" not in _tags(s) for s in lost.state[1:])
+    assert (np.linalg.norm(lost.uv[1:] - truth[1:], axis=1) > 60).all()
+    found = track_sequence(finder, seq, CAM, depths=DEPTHS, config=dataclasses.replace(own, reacquire=1),
+                           progress=False)[0]
+    assert all("reacquire" in _tags(s) for s in found.state[1:])
+    np.testing.assert_allclose(found.uv[1:], truth[1:], atol=0.5)
+    every2 = track_sequence(finder, seq, CAM, depths=DEPTHS, config=dataclasses.replace(own, reacquire=2),
+                            progress=False)[0]  # the first scan on the second frame without a face
+    assert ["reacquire" in _tags(s) for s in every2.state[1:3]] == [False, True]
+    tracker = StreamingTracker(finder, rig, CAM, DEPTHS, dataclasses.replace(own, reacquire=1))
+    tracker.add_speaker("p", seq.frame(CAM, 0), tuple(seq.truth(CAM)["person1"].face_box[0]))
+    state = tracker.speakers["p"]
+    assert tracker._scan(seq.frame(CAM, 2), state, []).tolist() == pytest.approx(truth[2].tolist(), abs=0.5)
+    assert tracker._scan(seq.frame(CAM, 2), state, [torch.tensor(truth[2] + 5.0)]) is None  # on another speaker
+    with pytest.raises(ValueError, match="reacquire"):
+        TrackerConfig(reacquire=-1)
+
+
 def test_box_outside_the_image_is_refused(model, rig, seq):
     tracker = StreamingTracker(model, rig, CAM, DEPTHS)
     with pytest.raises(ValueError, match="box"):

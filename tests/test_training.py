@@ -173,6 +173,14 @@ def test_max_shift_keeps_the_face_near_the_crop_centre(tmp_path: Path, monkeypat
     assert captured["augment"].shift_keep == 6.0  # the translation keeps the faces as near
 
 
+def test_a_setting_written_as_int_or_float_keys_one_shard(tmp_path: Path) -> None:
+    seq = MovingFaceSequence("blob-e", seed=3)
+    first = cache_sequences([seq], tmp_path, TINY, SampleConfig(max_shift=6, penalty=0), seed=1)
+    again = cache_sequences([seq], tmp_path, TINY, SampleConfig(max_shift=6.0, penalty=0.0), seed=1)
+    assert first == again and len(list(tmp_path.iterdir())) == len(first)  # reused, not made twice
+    assert SampleConfig(max_shift=6).max_shift == 6.0 and isinstance(SampleConfig(max_shift=6).max_shift, float)
+
+
 def test_stnet_loss_decreases(data: tuple[Subset, Subset], tmp_path: Path) -> None:
     _run("stnet", data, tmp_path, epochs=4, batch=4, optimizer="adam", lr=2e-2, step_size=None)
     log = json.loads((tmp_path / "log.json").read_text())

@@ -79,6 +79,10 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                         "visual peak, the fused position away from it) before CSRT is set aside until a peak "
                         "appears; 0 = never "
                         f"(default {TrackerConfig.patience})")
+    p.add_argument("--reacquire", type=int, default=TrackerConfig.reacquire, metavar="FRAMES",
+                   help="after this many frames in a row without a face, and every this many while it lasts, "
+                        "search the whole image for the speaker's template and continue at the best match "
+                        f"(a lost speaker re-acquired); 0 = off (default {TrackerConfig.reacquire})")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
@@ -100,7 +104,7 @@ def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConf
     theta1 = base.theta1 if args.theta1 is None else args.theta1
     theta2 = base.theta2 if args.theta2 is None else args.theta2
     return dataclasses.replace(base, theta1=theta1, theta2=theta2, update_reset=args.update_reset, depth=args.depth,
-                               observer=args.observer, patience=args.patience)
+                               observer=args.observer, patience=args.patience, reacquire=args.reacquire)
 
 
 def fusion_config(args: argparse.Namespace) -> FusionConfig:

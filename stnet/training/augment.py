@@ -47,7 +47,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ..crops import ImageBox, mean_colour
+from ..crops import ImageBox, crop_centre, mean_colour
 from ..fields import real_field
 from ..sim.render import line_kernel, unit_noise
 from .samples import enlarged_box
@@ -230,7 +230,7 @@ def _log_uniform(rng: np.random.Generator, largest: float) -> float:
 def _jitter_template(tmpl: np.ndarray, c: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
     scale = _log_uniform(rng, c.template_scale_max)
     offset = rng.uniform(-c.template_shift_max, c.template_shift_max, 2)
-    centre = ((tmpl.shape[1] - 1) / 2, (tmpl.shape[0] - 1) / 2)
+    centre = (crop_centre(tmpl.shape[1]), crop_centre(tmpl.shape[0]))
     return _warp(tmpl, scale, centre, (float(offset[0]), float(offset[1])), _mean_colour(tmpl))
 
 
@@ -280,7 +280,7 @@ def _shift(crop: np.ndarray, gcf: np.ndarray | None, target: np.ndarray, size: n
         d = np.rint(cells * step)
         fits = (d >= -start) & (d <= s - 1 - start - side)  # the enlarged face stays in [0, s - 1]
         if keep is not None:  # and its centre within `keep` px of the crop centre
-            fits &= np.abs(target[axis] + d - (s - 1) / 2) <= keep
+            fits &= np.abs(target[axis] + d - crop_centre(s)) <= keep
         ok = cells[fits]
         moves.append(int(rng.choice(ok)) if ok.size else 0)
     (ku, kv), (du, dv) = moves, (round(moves[0] * step), round(moves[1] * step))

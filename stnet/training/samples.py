@@ -40,7 +40,7 @@ from avgeom import AcousticSetup, Selection, vggcf
 from avgeom.framing import Framing
 
 from ..atomic import atomic_path
-from ..crops import ImageBox, cut, template
+from ..crops import ImageBox, crop_centre, cut, template
 from ..data import Sequence, default_depths
 from ..model import STNetConfig
 from ..strict_json import to_json
@@ -68,6 +68,9 @@ class SampleConfig:
             raise ValueError(f"SampleConfig: m1, frame_step: expected >= 1, got {self.m1}, {self.frame_step}")
         if self.max_shift is not None and not self.max_shift >= 0:
             raise ValueError(f"SampleConfig.max_shift: expected None or >= 0 px, got {self.max_shift}")
+        for name in ("penalty", "max_shift"):  # 20 and 20.0 are one setting, so they key one shard
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(getattr(self, name)))
 
 
 def enlarged_box(box: ImageBox, limit: float) -> ImageBox | None:
@@ -89,7 +92,7 @@ def origin_range(box: ImageBox, size: int, max_shift: float | None = None) -> tu
     for start, side in ((box[0], box[2]), (box[1], box[3])):
         lo, hi = math.ceil(start + side - (size - 1)), math.floor(start)
         if max_shift is not None:
-            centre = start + side / 2 - (size - 1) / 2
+            centre = start + side / 2 - crop_centre(size)
             lo, hi = max(lo, math.ceil(centre - max_shift)), min(hi, math.floor(centre + max_shift))
         if lo > hi:
             raise ValueError(f"box: {box} does not fit a {size} px crop (max_shift {max_shift})")
