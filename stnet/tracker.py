@@ -44,7 +44,8 @@ from .data import AudioSource, Sequence, default_depths
 from .depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
 from .kalman import TRAINED, KalmanNoise
 from .model import PAPER_THRESHOLDS, STNet
-from .model.stnet import TemplateFeatures
+from .model.stnet import TemplateFeatures, VisualObservation
+from .model.visual import VisualFeatures
 from .observers import OBSERVERS, VisualObserver, make_observer
 from .tracks import Track
 
@@ -329,12 +330,9 @@ class StreamingTracker:
             tags.append("no-audio")
         ids = list(self.speakers)
         seen = [self._observe(self.speakers[s], None if "bad-frame" in tags else image) for s in ids]
-        cuts = [search_crop(image, self.speakers[s].centre, self.model.config.crop_size) for s in ids]
         with _inference(self.model):
-            crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
-            templates = TemplateFeatures(torch.cat([self.speakers[s].template for s in ids]))
-            visual, observation = self.model.observe(templates, crops)
-            origins = torch.tensor([o for _, o in cuts], dtype=torch.float64)
+            templates = torch.cat([self.speakers[s].template for s in ids])
+            visual, observation, origins = self._look(image, [self.speakers[s].centre for s in ids], templates)
             own = [_face(observation.at(i), origins[i]) for i in range(len(ids))]
             peaks = origins + observation.center.double()
             self.last_peaks = {s: (float(observation.score[i]), (float(peaks[i, 0]), float(peaks[i, 1])))
@@ -383,19 +381,27 @@ class StreamingTracker:
         there is none."""
         size = self.model.config.crop_size
         centres = [(u, v) for v in _tiles(self.camera.height, size) for u in _tiles(self.camera.width, size)]
-        cuts = [search_crop(image, c, size) for c in centres]
-        crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
-        _, observation = self.model.observe(TemplateFeatures(state.template.expand(len(cuts), -1, -1, -1)), crops)
-        peaks = torch.tensor([o for _, o in cuts], dtype=torch.float64) + observation.center.double()
+        _, observation, origins = self._look(image, centres, state.template.expand(len(centres), -1, -1, -1))
+        peaks = origins + observation.center.double()
+        apart = self.config.separation * state.scale
         for i in torch.argsort(observation.score, descending=True).tolist():
             if not bool(observation.found[i]):
                 break
             u, v = float(peaks[i, 0]), float(peaks[i, 1])
             inside = 0 <= u < self.camera.width and 0 <= v < self.camera.height
-            apart = self.config.separation * state.scale
             if inside and all(float(torch.linalg.vector_norm(peaks[i] - o)) >= apart for o in others):
                 return peaks[i]
         return None
+
+    def _look(self, image: np.ndarray, centres: list[tuple[float, float]],
+              templates: Tensor) -> tuple[VisualFeatures, VisualObservation, Tensor]:
+        """The visual branch on the search crops of `image` centred on `centres` (u, v) px, one template's
+        features per crop (`templates` (B, C, k, k)): the features, O_t and the crops' integer origins
+        (B, 2) px, float64."""
+        cuts = [search_crop(image, c, self.model.config.crop_size) for c in centres]
+        crops = torch.from_numpy(np.stack([c for c, _ in cuts])).permute(0, 3, 1, 2).float()
+        visual, observation = self.model.observe(TemplateFeatures(templates), crops)
+        return visual, observation, torch.tensor([o for _, o in cuts], dtype=torch.float64)
 
     def _conflicts(self, ids: list[str], uv: list[Tensor], scores: list[float], t: float) -> list[bool]:
         """Which speakers coast this frame at `t` s: of two estimates uv (2,) px closer than `separation` x
