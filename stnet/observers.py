@@ -43,6 +43,10 @@ class VisualObserver(Protocol):
 
 OPENCV_TRACKERS: dict[str, Callable[[], cv2.Tracker]] = {"csrt": cv2.TrackerCSRT.create, "kcf": cv2.TrackerKCF.create}
 """The OpenCV trackers an `OpenCVObserver` runs, by observer name (default parameters)."""
+LOST_AT_FAILURE = frozenset({"csrt"})
+"""The OpenCV trackers whose state a reported failure destroys: CSRT then sets its target centre to
+(-1, -1) and from the next frame on searches the image's top-left corner (a box there is a wrong one);
+KCF keeps its last place and may find the target there again."""
 
 
 class OpenCVObserver:
@@ -54,19 +58,28 @@ class OpenCVObserver:
             raise ValueError(f"kind: expected one of {', '.join(OPENCV_TRACKERS)}, got {kind!r}")
         self.kind = kind
         self._tracker: cv2.Tracker | None = None
+        self.failed = False
+        """Whether a tracker of `LOST_AT_FAILURE` reported a failure since the last `start`."""
 
     def start(self, image: np.ndarray, box: ImageBox) -> None:
         """(Re)initialise on `box` (x, y, w, h) px in `image`; a box partly outside is cut to the image."""
         h, w = image.shape[:2]
         self._tracker = OPENCV_TRACKERS[self.kind]()
         self._tracker.init(_bgr(image), clipped_box(box, w, h))
+        self.failed = False
 
     def observe(self, image: np.ndarray) -> ImageBox | None:
-        """The target's box in `image`, or None where the tracker reports a failure."""
+        """The target's box in `image`, or None where the tracker reports a failure (for a tracker of
+        `LOST_AT_FAILURE`, also on every frame after one, until `start`)."""
         if self._tracker is None:
             raise RuntimeError("OpenCVObserver.observe: call start first")
+        if self.failed:
+            return None
         ok, box = self._tracker.update(_bgr(image))
-        return tuple(float(b) for b in box) if ok else None  # type: ignore[return-value]
+        if not ok:
+            self.failed = self.kind in LOST_AT_FAILURE
+            return None
+        return tuple(float(b) for b in box)  # type: ignore[return-value]
 
 
 def make_observer(name: str) -> VisualObserver | None:

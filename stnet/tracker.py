@@ -89,7 +89,8 @@ class TrackerConfig:
     chosen on validation scenes: docs/tracker.md).
     renew_edge_template: a speaker whose initial template square leaves the image (one who starts at the
     image edge: the template is partly padding) gets a new initial template, once, on the first frame its
-    tracked square lies wholly inside the image while it is not coasting ("renew").
+    tracked square lies wholly inside the image while it is not coasting ("renew"; on by default since
+    stop 25, chosen on validation scenes with the CSRT observer: docs/tracker.md).
     reacquire: re-acquisition of a lost speaker: after this many frames in a row without a face (neither
     STNet's visual peak above θv nor an external observer's box: "no-face"), and again every this many
     while it lasts, the speaker's template is searched for over the whole image (search crops tiling it);
@@ -117,7 +118,7 @@ class TrackerConfig:
     patience: int = 0
     separation: float = 1.0
     coast_rule: Literal["appearance", "motion"] = "motion"
-    renew_edge_template: bool = False
+    renew_edge_template: bool = True
     reacquire: int = 5
 
     @classmethod
@@ -204,6 +205,8 @@ class _Speaker:
     history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     """The last frames not coasted: (t s, u px, v px, visual peak score)."""
     coasting: bool = False
+    coast_start: float | None = None
+    """t s of the first frame of the current coast (None while not coasting)."""
     recentred: bool = False
     """Whether `StreamingTracker.recentre` moved the crop since the last frame."""
     partial: bool = False
@@ -211,7 +214,8 @@ class _Speaker:
     unconfirmed: int = 0
     """Frames in a row in which nothing confirmed the external observer's box (`TrackerConfig.patience`)."""
     set_aside: bool = False
-    """Whether the external observer is set aside (`TrackerConfig.patience`) until a peak appears."""
+    """Whether the external observer is set aside (`TrackerConfig.patience`, or a coast longer than
+    MAX_COAST_S) until a peak appears."""
     lost: int = 0
     """Frames in a row without a face ("no-face"; `TrackerConfig.reacquire`)."""
 
@@ -219,6 +223,15 @@ class _Speaker:
     def side(self) -> float:
         """max(w, h) px of the external observer's last box."""
         return max(self.size)
+
+    def note_coast(self, coast: bool, t: float) -> bool:
+        """Count the frame at `t` s, coasting or not; whether the coast has lasted longer than MAX_COAST_S."""
+        if not coast:
+            self.coast_start = None
+            return False
+        if self.coast_start is None:
+            self.coast_start = t
+        return t - self.coast_start > MAX_COAST_S
 
     def remember(self, t: float, uv: Tensor, score: float) -> None:
         self.history.append((t, float(uv[0]), float(uv[1]), score))
@@ -351,6 +364,8 @@ class StreamingTracker:
                 position_i, restart = placed[i]
                 state = self.speakers[s]
                 state.coasting = coast[i]
+                if state.note_coast(coast[i], t) and self._external(state):
+                    state.set_aside = True  # its observer stayed with the speaker it met
                 state.lost = state.lost + 1 if "no-face" in tagged[i] else 0
                 if coast[i]:
                     position_i, restart = self._clamp(state.predict(t)), None

@@ -41,6 +41,35 @@ def test_opencv_observer_follows_a_moving_blob(rig, kind):
         assert np.linalg.norm(centre - seq.centres[i, 0]) < 3.0
 
 
+def test_csrt_reports_nothing_after_a_failure_until_restarted():
+    """OpenCV's CSRT, after a failure, searches the image's top-left corner (its centre is set to (-1, -1)):
+    raw, it reports a blob there that it never saw; the observer reports nothing until `start`. KCF keeps
+    its last place and finds the blob again there."""
+    import cv2
+    background = cv2.GaussianBlur((np.random.default_rng(0).random((288, 360, 3)) * 255).astype(np.uint8), (9, 9), 3)
+
+    def frame(x: int | None, y: int = 100) -> np.ndarray:
+        image = background.copy()
+        if x is not None:
+            image[y:y + 30, x:x + 24] = (200, 80, 40)
+        return image
+
+    raw = cv2.TrackerCSRT.create()
+    raw.init(frame(200)[..., ::-1].copy(), (200, 100, 24, 30))
+    assert raw.update(frame(204)[..., ::-1].copy())[0] and not raw.update(frame(None)[..., ::-1].copy())[0]
+    ok, box = raw.update(frame(0, 0)[..., ::-1].copy())
+    assert ok and box[0] < 5 and box[1] < 5  # the corner: OpenCV's behaviour this observer guards against
+    csrt, kcf = OpenCVObserver("csrt"), OpenCVObserver("kcf")
+    for obs in (csrt, kcf):
+        obs.start(frame(200), (200, 100, 24, 30))
+        assert obs.observe(frame(204)) is not None and obs.observe(frame(None)) is None
+    assert csrt.observe(frame(0, 0)) is None and csrt.observe(frame(204)) is None
+    assert kcf.observe(frame(204)) is not None
+    csrt.start(frame(204), (204, 100, 24, 30))
+    box = csrt.observe(frame(206))
+    assert box is not None and abs(box[0] + box[2] / 2 - 218) < 3
+
+
 def test_observer_names():
     assert make_observer("stnet") is None
     for name, kind in (("csrt", "csrt"), ("auto", "csrt"), ("kcf", "kcf")):
@@ -268,6 +297,29 @@ def test_coasting_continues_the_recent_motion_then_holds(model, rig):
     np.testing.assert_allclose(state.predict(0.16 + 0.2).numpy(), [108.0 + 10.0, 80.0])
     np.testing.assert_allclose(state.predict(0.16 + 10.0).numpy(), [108.0 + 50 * MAX_COAST_S, 80.0])
     assert state.appearance(0.5) == 0.5
+
+
+def test_a_speaker_coasting_longer_than_the_limit_sets_its_observer_aside(model, rig, monkeypatch):
+    """Two speakers always in conflict (a coasts): a's CSRT observes until a has coasted for longer than
+    MAX_COAST_S, then it is set aside (no more calls); b's observes on every frame."""
+    from stnet.tracker import MAX_COAST_S
+    seq = BlobSequence(rig, frames=2)
+    tracker = StreamingTracker(model, rig, CAM, DEPTHS, TrackerConfig(observer="csrt", depth="dkmax"))
+    for k, name in enumerate(("a", "b")):
+        c = seq.centres[0, k]
+        tracker.add_speaker(name, seq.frame(CAM, 0), (c[0] - RADIUS, c[1] - RADIUS, 2 * RADIUS, 2 * RADIUS))
+    calls = {id(tracker.speakers[s].observer): s for s in ("a", "b")}
+    seen = []
+    observe = OpenCVObserver.observe
+    monkeypatch.setattr(OpenCVObserver, "observe",
+                        lambda self, image: seen.append(calls[id(self)]) or observe(self, image))
+    monkeypatch.setattr(StreamingTracker, "_conflicts", lambda self, ids, uv, scores, t: [True, False])
+    times = np.arange(50) * 0.04
+    for t in times:
+        tracker.push_frame(seq.frame(CAM, 1), float(t))
+    coasted = int(np.sum(times - times[0] <= MAX_COAST_S + 1e-9)) + 1  # observed up to the frame past the limit
+    assert (seen.count("a"), seen.count("b")) == (coasted, len(times))
+    assert tracker.speakers["a"].set_aside and not tracker.speakers["b"].set_aside
 
 
 def test_separation_must_not_be_negative():

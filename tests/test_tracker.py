@@ -160,7 +160,7 @@ def test_speaker_leaving_the_view_and_box_partly_outside(rig):
 
 def test_edge_template_is_renewed_once_inside(rig):
     """A speaker starting at the image edge (template square partly padding) gets a new initial template
-    once, on the first frame its square is wholly inside, only with `renew_edge_template`."""
+    once, on the first frame its square is wholly inside, only with `renew_edge_template` (the default)."""
     seq = BlobSequence(rig, frames=8, starts=((350.0, 120.0),), velocity=(-10.0, 0.0))
     torch.manual_seed(0)
     walker = STNet("lite")  # answers 10 px left of the crop's centre: the estimate walks left 10 px a frame
@@ -169,10 +169,10 @@ def test_edge_template_is_renewed_once_inside(rig):
     box = seq.truth(CAM)["person1"].face_box[0]
     half = max(box[2], box[3]) * walker.config.template_context / 2
     assert box[0] + box[2] / 2 + half > 360, "the initial template square leaves the image"
-    plain = track_sequence(walker, seq, CAM, depths=DEPTHS, progress=False)[0]
+    plain = track_sequence(walker, seq, CAM, depths=DEPTHS, progress=False,
+                           config=TrackerConfig(renew_edge_template=False))[0]
     assert not any("renew" in _tags(s) for s in plain.state)
-    renewed = track_sequence(walker, seq, CAM, depths=DEPTHS, progress=False,
-                             config=TrackerConfig(renew_edge_template=True))[0]
+    renewed = track_sequence(walker, seq, CAM, depths=DEPTHS, progress=False)[0]
     inside = renewed.uv[:, 0] <= 360 - half
     marked = ["renew" in _tags(s) for s in renewed.state]
     assert sum(marked) == 1 and marked.index(True) == int(np.argmax(inside)) > 0
