@@ -87,7 +87,8 @@ class FusionConfig:
     running mean (per frame). walk_weight, walk_speed: the walking direction's weight in the facing
     cue, full from walk_speed m/s on. feedback: `track_cameras` recentres a camera's tracker on the fused
     point where two or more other cameras fix it and the camera's own estimate lies more than gate_px
-    from its projection (inside the image)."""
+    from its projection (inside the image); off by default since stop 25 (with the CSRT observer it cost
+    6 MOTA points on validation MOT views: docs/tracker.md)."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -102,7 +103,7 @@ class FusionConfig:
     facing_rate: float = 0.1
     walk_weight: float = 10.0
     walk_speed: float = 0.3
-    feedback: bool = True
+    feedback: bool = False
 
     def __post_init__(self) -> None:
         for name in ("sigma_px", "sigma_audio", "gate_px", "max_gap_s", "walk_speed"):
