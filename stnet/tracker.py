@@ -280,6 +280,9 @@ class StreamingTracker:
         c = model.config
         self.selection = Selection(c.gcf_maps, self.config.rule, self.config.penalty, self.config.depth_rule)
         self.grid_step = c.gcf_grid_step()
+        size = c.crop_size
+        self.scan_centres = [(u, v) for v in _tiles(self.camera.height, size) for u in _tiles(self.camera.width, size)]
+        """Centres (u, v) px of the search crops a whole-image scan tiles the image with (`reacquire`)."""
         self.speakers: dict[str, _Speaker] = {}
         self.last_image: np.ndarray | None = None
         self.last_maps: dict[str, tuple[AcousticMaps, tuple[float, float, float]]] = {}
@@ -394,8 +397,7 @@ class StreamingTracker:
         `image`: the highest visual peak at or above θv that lies in the image and at least `separation` x
         the speaker's face side from each of `others` (other speakers' estimates, (2,) px); None where
         there is none."""
-        size = self.model.config.crop_size
-        centres = [(u, v) for v in _tiles(self.camera.height, size) for u in _tiles(self.camera.width, size)]
+        centres = self.scan_centres
         _, observation, origins = self._look(image, centres, state.template.expand(len(centres), -1, -1, -1))
         peaks = origins + observation.center.double()
         apart = self.config.separation * state.scale
@@ -612,15 +614,15 @@ def _check_image(image: Any, shape: tuple[int, int, int]) -> None:
         raise ValueError(f"image: expected an RGB frame of shape {shape}, got {getattr(image, 'shape', type(image))}")
 
 
-# --- the model in two stages ---------------------------------------------------------------------------
-
-
 def _tiles(extent: int, size: int) -> list[float]:
     """Centres (px) of `size` crops over [0, extent) px, at most size / 3 apart, so that every point lies
     within size / 6 of one crop's centre (the visual peak of a face far from the centre is weak)."""
     if extent <= size:
         return [extent / 2]
     return np.linspace(size / 2, extent - size / 2, math.ceil((extent - size) / (size / 3)) + 1).tolist()
+
+
+# --- the model in two stages ---------------------------------------------------------------------------
 
 
 def _inference(model: STNet) -> Any:
