@@ -6,10 +6,11 @@ robust-train scenes by folder), never on a test split. Each variant is a `Tracke
 written NAME=FIELD:VALUE[,FIELD:VALUE...]; CSRT runs beside them as the reference. Prints one table:
 SOT MAE px / ACC %, MOT MAE px / MOTA / IDS, averaged over the views; --json writes every row. With
 --fuse each sequence's cameras are tracked in step (`stnet.multicam.track_cameras`), with the fusion's
-feedback off, on or both, and each camera's own tracks and the fused ones are scored.
+feedback off, on, single (while one speaker is tracked) or all three, and each camera's own tracks and the
+fused ones are scored.
 
     python -m benchmarks.tune_tracker --variant own=observer:stnet --variant csrt=observer:csrt
-    python -m benchmarks.tune_tracker data/validation --fuse both --variant motion=coast_rule:motion
+    python -m benchmarks.tune_tracker data/validation --fuse all --variant motion=coast_rule:motion
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 from stnet.commands.eval import load_sources, select_views
 from stnet.evaluate import ground_truth, run_method, score
 from stnet.model import STNet, load_model
-from stnet.multicam import FusionConfig, track_cameras
+from stnet.multicam import FEEDBACK, FusionConfig, track_cameras
 from stnet.tracker import TrackerConfig
 
 REFERENCE = "csrt-alone"
@@ -61,10 +62,10 @@ def main() -> None:
     p.add_argument("--no-csrt", action="store_true", help="leave out the CSRT reference")
     p.add_argument("--weights", help="checkpoint (default: the shipped weights); variants start from its calibrated "
                                      "thresholds (TrackerConfig.for_model)")
-    p.add_argument("--fuse", choices=("off", "on", "both"), default=None,
-                   help="track each sequence's cameras in step (stnet.multicam.track_cameras) with feedback off, on "
-                        "or both, and score each camera's own tracks (NAME-cameras[-fb]) and the fused ones "
-                        "(NAME-fused[-fb]) instead of one camera at a time")
+    p.add_argument("--fuse", choices=(*FEEDBACK, "all"), default=None,
+                   help="track each sequence's cameras in step (stnet.multicam.track_cameras) with feedback off, on, "
+                        "single or all three, and score each camera's own tracks (NAME-cameras[-fb|-fb1]) and the "
+                        "fused ones (NAME-fused[-fb|-fb1]) instead of one camera at a time")
     p.add_argument("--json", help="write every row to this file")
     args = p.parse_args()
     model = load_model(args.weights)
@@ -100,17 +101,17 @@ def main() -> None:
 def fused_rows(model: STNet, sequences: list, cameras: list[str] | None, variants: list[tuple[str, TrackerConfig]],
                feedback: str) -> list[dict]:
     """Score rows of every variant with each sequence's cameras tracked in step: per camera its own tracks
-    and the fused ones, for feedback "off", "on" or "both"."""
+    and the fused ones, for feedback "off", "on", "single" or "all" three."""
     rows = []
-    settings = {"off": (False,), "on": (True,), "both": (False, True)}[feedback]
+    settings = FEEDBACK if feedback == "all" else (feedback,)
     for seq in sequences:
         cams = [c for c in seq.cameras if cameras is None or c in cameras]
         truths = {c: ground_truth(seq, c) for c in cams}
-        for (name, cfg), on in itertools.product(variants, settings):
+        for (name, cfg), mode in itertools.product(variants, settings):
             t0 = time.perf_counter()
-            result = track_cameras(model, seq, cams, config=cfg, fusion=FusionConfig(feedback=on), progress=False)
+            result = track_cameras(model, seq, cams, config=cfg, fusion=FusionConfig(feedback=mode), progress=False)
             seconds = (time.perf_counter() - t0) / len(cams)
-            tag = "-fb" if on else ""
+            tag = {"off": "", "on": "-fb", "single": "-fb1"}[mode]
             for c in cams:
                 for kind, tracks in (("cameras", result.single[c]), ("fused", result.fused.per_camera[c])):
                     row = score(seq, c, tracks, f"{name}-{kind}{tag}", truths[c])

@@ -16,7 +16,7 @@ through the estimate instead (`ray_depth`):
 The confidence of a depth is the peak's contrast along the ray: (peak - median) / (1.4826 MAD), the
 peak's height in robust standard deviations of the ray's GCF (0 when the maximum is at an end of the
 searched segment). Speech gives tens, silence a few; a caller falls back to its smoothed track below a
-threshold.
+threshold, and weighs a weak peak less (`stnet.kalman.KalmanNoise.audio_sigma`).
 
 `refine_peak` searches the pooled GCF in 3D near a start point (lattices, coarse then fine, inside the
 source box). `DepthTrack` turns one speaker's image track on one camera into a smoothed 3D track: per
@@ -179,12 +179,14 @@ class DepthTrack:
 
     `update(gcc, uv, t)` with the pooled GCC (1, P, width) of the frame's audio window, the tracked image
     position (2,) px and the frame time t s. The ray search (`ray_depth`) is trusted when its confidence
-    reaches ``noise.min_confidence``; then the GCF peak next to the ray (`refine_peak`, within 8 cm) is
-    the audio's 3D measurement. The Kalman filter (`stnet.kalman`) takes the ray across its direction
-    (unless `ray_measures` is False: audio only, uv then being the audio's own peak pixel) and the audio
-    point when trusted. `offset` (3,) m: the sound source relative to the tracked point (see
-    `ray_depth`). Returns the filtered source position (3,) m, the frame's `RayDepth` and whether the
-    audio was trusted.
+    reaches ``noise.min_confidence``; then the GCF peak next to the ray (`refine_peak`, within 8 cm) is the
+    audio's 3D measurement, of error ``noise.audio_sigma(confidence)``. A weak one (below
+    ``noise.full_confidence``) neither starts the track nor is used where it is improbable under the track
+    (squared Mahalanobis distance above ``noise.audio_gate``); "trusted" is whether it was used. The Kalman
+    filter (`stnet.kalman`) takes the ray across its direction (unless `ray_measures` is False: audio only, uv
+    then being the audio's own peak pixel) and the audio point when trusted. `offset` (3,) m: the sound source
+    relative to the tracked point (see `ray_depth`). Returns the filtered source position (3,) m, the frame's
+    `RayDepth` and whether the audio was trusted.
     """
 
     def __init__(self, camera: Camera, setup: AcousticSetup, box: Box3, offset: Any = None,
@@ -205,24 +207,29 @@ class DepthTrack:
         line = camera_ray(self.camera, uv, self.offset)  # one back-projection (lens undistortion) per frame
         found = _search(field, *line, self.box, self.step, REFINE_STEP)
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
+        weak = found.confidence < noise.full_confidence
         audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
         origin, direction = (v.numpy() for v in line)
         if self.ray_measures and self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
             self.heard = False  # the image track jumped away from the 3D track: start again on the new ray
-        if not self.heard:  # no trusted audio yet: (re)start on the ray, at the audio's best guess if any
-            if audio is not None:
+        if not self.heard:  # no audio used yet: (re)start on the ray, at a confident audio point if any
+            if audio is not None and not weak:
                 kf.start(audio, np.eye(3) * noise.sigma_audio**2)
                 self.heard = True
-            else:
-                depth = found.depth if found.confidence > 0 else self._box_depth()
-                _, H, R = ray_measurement(origin, direction, depth, self.focal_px, noise.sigma_px)
-                along = direction / np.linalg.norm(direction)
-                kf.start(origin + depth * direction, H.T @ R @ H + np.outer(along, along))  # 1 m along the ray
-            return kf.position, found, trusted
+                return kf.position, found, True
+            depth = found.depth if found.confidence > 0 else self._box_depth()
+            _, H, R = ray_measurement(origin, direction, depth, self.focal_px, noise.sigma_px)
+            along = direction / np.linalg.norm(direction)
+            kf.start(origin + depth * direction, H.T @ R @ H + np.outer(along, along))  # 1 m along the ray
+            return kf.position, found, False
         if self.ray_measures:
             kf.update(*ray_measurement(origin, direction, self._predicted_depth(origin), self.focal_px, noise.sigma_px))
         if audio is not None:
-            kf.update(audio, np.eye(3), np.eye(3) * noise.sigma_audio**2)
+            R = np.eye(3) * noise.audio_sigma(found.confidence) ** 2
+            if weak and kf.distance2(audio, np.eye(3), R) > noise.audio_gate:  # a weak peak far from the track
+                audio, trusted = None, False
+            else:
+                kf.update(audio, np.eye(3), R)
         kf.confine(*(np.asarray(b, dtype=float) for b in self.box))
         return kf.position, found, trusted
 

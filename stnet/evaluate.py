@@ -176,7 +176,8 @@ def runs(views: list[tuple[Sequence, str]], model: STNet | None, methods: tuple[
 def fused_runs(stnet_runs: list[Run], model: STNet, fusion: FusionConfig | None = None,
                config: TrackerConfig | None = None) -> Iterator[Run]:
     """The "stnet-fused" runs: per sequence, its cameras among `stnet_runs` fused into one 3D track per
-    speaker, one run per camera with the fused tracks projected into it. With `fusion.feedback` the
+    speaker, one run per camera with the fused tracks projected into it. With `fusion.feedback` ("on" or
+    "single") the
     cameras are tracked again in step (`stnet.multicam.track_cameras`), and each camera's own tracks of
     that run follow as "stnet-multicam"; without it the runs' tracks are fused (`stnet.multicam.fuse`)."""
     fusion = fusion or FusionConfig()
@@ -186,7 +187,7 @@ def fused_runs(stnet_runs: list[Run], model: STNet, fusion: FusionConfig | None 
     for group in groups.values():
         sequence, cameras = group[0].sequence, [r.camera for r in group]
         single = None
-        if fusion.feedback:
+        if fusion.feedback != "off":
             fused, single = track_cameras(model, sequence, cameras, config=config, fusion=fusion, progress=False)
         else:
             z_offset = (config or TrackerConfig.for_model(model)).z_offset_m

@@ -9,8 +9,9 @@ acceleration model), so over dt seconds
 Two measurements feed it. The camera's: the tracked point lies on the ray through the tracked pixel,
 measured by its two components across the ray, each as good as the pixel (sigma_px pixels, times depth
 / focal length in metres). The audio's, when the speaker is heard: the GCF peak next to the ray, a 3D
-point of isotropic error sigma_audio metres. Without it (a silent speaker) the filter keeps its
-predicted position along the ray: the fallback to the smoothed track.
+point of isotropic error sigma_audio metres, larger for a weak peak (`KalmanNoise.audio_sigma`). Without
+it (a silent speaker) the filter keeps its predicted position along the ray: the fallback to the
+smoothed track.
 
 The default noise levels are `TRAINED`, tuned on the training split (see docs/tracker.md).
 """
@@ -30,28 +31,41 @@ class KalmanNoise:
 
     accel: white-acceleration spectral density q, m^2/s^3 (sqrt(q dt) is the velocity change per step).
     sigma_px: error of the tracked pixel across the ray, pixels. sigma_audio: error of a trusted audio
-    peak, metres (each axis). min_confidence: audio peaks below this `RayDepth.confidence` are not
-    trusted (the speaker is taken as silent). init_speed: standard deviation of the initial velocity, m/s.
-    max_speed: speeds above it (m/s) are cut to it (people walk at up to 1.5). restart_m: a 3D track
-    farther than this from the camera ray (the image track jumped) starts again on the ray.
+    peak, metres (each axis), at confidence full_confidence and above. min_confidence: audio peaks below
+    this `RayDepth.confidence` are not trusted (the speaker is taken as silent); between the two the
+    error grows as (full_confidence / confidence)^2 (`audio_sigma`), and such a weak point is not used
+    where its squared Mahalanobis distance from the track exceeds audio_gate (the chi-square value of 3
+    degrees of freedom exceeded with probability 1 %). init_speed: standard deviation of
+    the initial velocity, m/s. max_speed: speeds above it (m/s) are cut to it (people walk at up to
+    1.5). restart_m: a 3D track farther than this from the camera ray (the image track jumped) starts
+    again on the ray.
     """
 
     accel: float = 0.1
     sigma_px: float = 8.0
     sigma_audio: float = 0.03
-    min_confidence: float = 6.0
+    min_confidence: float = 2.0
+    full_confidence: float = 6.0
+    audio_gate: float = 11.34
     init_speed: float = 0.5
     max_speed: float = 2.0
     restart_m: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("accel", "sigma_px", "sigma_audio", "init_speed", "max_speed", "restart_m"):
+        for name in ("accel", "sigma_px", "sigma_audio", "init_speed", "max_speed", "restart_m", "audio_gate"):
             real_field(getattr(self, name), f"KalmanNoise.{name}", 0.0, ends="(]")
         real_field(self.min_confidence, "KalmanNoise.min_confidence", 0.0)
+        real_field(self.full_confidence, "KalmanNoise.full_confidence", max(self.min_confidence, 1e-9))
+
+    def audio_sigma(self, confidence: float) -> float:
+        """Error (m, each axis) of a trusted audio peak of `confidence`: sigma_audio, times
+        (full_confidence / confidence)^2 below full_confidence."""
+        return self.sigma_audio * max(1.0, self.full_confidence / max(confidence, 1e-9)) ** 2
 
 
 TRAINED = KalmanNoise()
-"""The tuned noise levels (training split only; docs/tracker.md has the search and its numbers)."""
+"""The tuned noise levels (training split only: the motion and error levels on its scenes, the two
+confidences on its validation walkers; docs/tracker.md has the searches and their numbers)."""
 
 
 class ConstantVelocityKalman:
@@ -105,6 +119,16 @@ class ConstantVelocityKalman:
         """Set the velocity to 0 (its covariance kept): the point stays where it is until measured again."""
         if self.x is not None:
             self.x[3:] = 0.0
+
+    def distance2(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
+        """Squared Mahalanobis distance of measurement z (k,) = H (k, 3) position + noise (R (k, k)) from
+        the filter's prediction: v^T S^-1 v, v = z - H x, S = H P H^T + R (chi-square, k degrees of
+        freedom, for a measurement the model explains)."""
+        if self.x is None or self.P is None:
+            raise RuntimeError("distance2: start the filter first")
+        Hx = np.hstack([H, np.zeros_like(H)])
+        v = z - Hx @ self.x
+        return float(v @ np.linalg.solve(Hx @ self.P @ Hx.T + R, v))
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
         """Measurement z (k,) = H (k, 3) position + noise of covariance R (k, k)."""

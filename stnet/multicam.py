@@ -36,11 +36,11 @@ centre, the 2D the trackers and their ground truth use): `FusedTracks.per_camera
 
 `fuse` fuses tracks made before (a drifted camera is dropped while it disagrees, not corrected).
 `track_cameras` tracks the cameras in step, one reference frame at a time, and fuses as it goes; with
-`FusionConfig.feedback`, where two or more cameras fix the point and another camera's estimate lies
-more than `gate_px` from its projection (inside that camera's image), that camera's tracker is
-recentred there (`StreamingTracker.recentre`: the next crop at the projection, the initial template,
-state tag "recentre"): a camera that lost its speaker (drifted, took another person, or clamped at the
-edge while the speaker is in view) is put back by the others.
+`FusionConfig.feedback` "on" (or "single", only while one speaker is tracked), where two or more cameras fix
+the point and another camera's estimate lies more than `gate_px` from its projection (inside that camera's
+image), that camera's tracker is recentred there (`StreamingTracker.recentre`: the next crop at the
+projection, the initial template, state tag "recentre"): a camera that lost its speaker (drifted, took another
+person, or clamped at the edge while the speaker is in view) is put back by the others.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 import torch
@@ -71,6 +71,9 @@ from .tracks import Track, csv_cell
 FUSED_KALMAN = KalmanNoise(accel=0.1, restart_m=0.5)
 """The fused filter's noise levels (only accel, init_speed, max_speed and restart_m are used: the
 measurement errors are `FusionConfig`'s); tuned on the training split (docs/tracker.md)."""
+Feedback = Literal["off", "on", "single"]
+FEEDBACK: tuple[str, ...] = get_args(Feedback)
+"""The values of `FusionConfig.feedback`: never, always, or only while one speaker is tracked."""
 
 
 @dataclass(frozen=True)
@@ -85,10 +88,11 @@ class FusionConfig:
     apart (s). kalman: the fused filter's motion noise and limits. mouth_drop_m, mouth_forward_m: the
     mouth below and ahead of the head centre, m. facing_rate: weight of each frame's facing cue in the
     running mean (per frame). walk_weight, walk_speed: the walking direction's weight in the facing
-    cue, full from walk_speed m/s on. feedback: `track_cameras` recentres a camera's tracker on the fused
-    point where two or more other cameras fix it and the camera's own estimate lies more than gate_px
-    from its projection (inside the image); off by default since stop 25 (with the CSRT observer it cost
-    6 MOTA points on validation MOT views: docs/tracker.md)."""
+    cue, full from walk_speed m/s on. feedback (`FEEDBACK`): "on": `track_cameras` recentres a camera's
+    tracker on the fused point where two or more other cameras fix it and the camera's own estimate lies
+    more than gate_px from its projection (inside the image); "single" (the default): the same, only on
+    frames where one speaker is tracked (on validation scenes recentring helps a lone walker, while with
+    the CSRT observer that several speakers use it cost 6 MOTA points: docs/tracker.md); "off": never."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -103,9 +107,11 @@ class FusionConfig:
     facing_rate: float = 0.1
     walk_weight: float = 10.0
     walk_speed: float = 0.3
-    feedback: bool = False
+    feedback: Feedback = "single"
 
     def __post_init__(self) -> None:
+        if self.feedback not in FEEDBACK:
+            raise ValueError(f"FusionConfig.feedback: expected one of {', '.join(FEEDBACK)}, got {self.feedback!r}")
         for name in ("sigma_px", "sigma_audio", "gate_px", "max_gap_s", "walk_speed"):
             real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
         real_field(self.min_quality, "FusionConfig.min_quality", 0.0, 1.0)
@@ -459,12 +465,12 @@ def project(fused: FusedTrack, head: np.ndarray, camera: Camera, frame_times: np
 def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | None = None,
                   init_boxes: Mapping[str, Mapping[str, Any]] | None = None, config: TrackerConfig | None = None,
                   fusion: FusionConfig | None = None, progress: bool = True) -> MultiCameraResult:
-    """Track every speaker of `sequence` on each of `cameras` (default: all; the first is the reference
-    of the fused frames) and fuse them, frame by frame: at each reference frame every camera is tracked
-    up to that time (`stnet.tracker.tracked_frames`), the speakers' estimates are fused as `fuse` does,
-    and with `fusion.feedback` a camera left out of a fused point it disagrees with is recentred on that
-    point's projection (module docstring). Without feedback the result is `fuse` of `track_sequence`'s
-    tracks.
+    """Track every speaker of `sequence` on each of `cameras` (default: all; the first is the reference of the
+    fused frames) and fuse them, frame by frame: at each reference frame every camera is tracked up to that
+    time (`stnet.tracker.tracked_frames`), the speakers' estimates are fused as `fuse` does, and with
+    `fusion.feedback` ("on"; "single" while one speaker is tracked) a camera left out of a fused point it
+    disagrees with is recentred on that point's projection (module docstring). Without feedback the result is
+    `fuse` of `track_sequence`'s tracks.
 
     init_boxes: {camera: {speaker: (x, y, w, h)}} on frame 0 of that camera, or None (each person's first
     ground-truth face box on each camera). config None: `TrackerConfig.for_model(model)`."""
@@ -485,11 +491,13 @@ def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | No
                                disable=not progress)):
         for stream in streams:
             stream.advance_to(float(t))
-        for speaker in dict.fromkeys(s for stream in streams for s in stream.started(float(t))):
+        speakers = dict.fromkeys(s for stream in streams for s in stream.started(float(t)))
+        feedback = fusion.feedback == "on" or (fusion.feedback == "single" and len(speakers) == 1)
+        for speaker in speakers:
             views = [v for stream in streams if (v := stream.view(speaker)) is not None]
             step = fusers.setdefault(speaker, _SpeakerFusion(rig, fusion)).step(float(t), views)
             steps.setdefault(speaker, []).append((k, float(t), step))
-            if fusion.feedback and step.state == "fused":
+            if feedback and step.state == "fused":
                 for stream in streams:
                     if stream.name not in step.cameras:
                         stream.recentre(speaker, step.head, fusion.gate_px)

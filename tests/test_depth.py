@@ -8,6 +8,8 @@ and on a noisy constant-velocity track.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -83,7 +85,22 @@ def test_a_talker_is_confident_and_silence_is_not(rig, found):
     uv, _, p = _talkers(rig, camera, 1, seed=5)[0]
     silent = ray_depth(_field(rig, p, 3, silent=True), camera, uv, rig.source_box)
     talking = [r.confidence for rows in found.values() for _, r in rows]
-    assert silent.confidence < KalmanNoise().min_confidence < np.median(talking)
+    noise = KalmanNoise()
+    assert silent.confidence < noise.full_confidence < np.median(talking)
+    assert noise.audio_sigma(silent.confidence) > 3 * noise.sigma_audio  # weighed at most 1/9 of a talker
+
+
+@given(st.floats(0.0, 100.0), st.floats(0.001, 1.0), st.floats(0.5, 20.0))
+def test_audio_error_grows_as_the_inverse_square_of_a_weak_confidence(confidence, sigma, full):
+    noise = KalmanNoise(sigma_audio=sigma, min_confidence=0.0, full_confidence=full)
+    expected = sigma if confidence >= full else sigma * (full / max(confidence, 1e-9)) ** 2
+    assert noise.audio_sigma(confidence) == pytest.approx(expected, rel=1e-12)
+    assert noise.audio_sigma(confidence) >= noise.audio_sigma(confidence + 1.0)
+
+
+def test_noise_levels_refuse_a_full_confidence_below_the_trusted_one():
+    with pytest.raises(ValueError, match=r"KalmanNoise\.full_confidence"):
+        KalmanNoise(min_confidence=6.0, full_confidence=3.0)
 
 
 def test_refinement_beats_the_search_grid(rig):
@@ -166,6 +183,24 @@ def test_depth_track_follows_the_audio_and_holds_through_silence(rig):
     assert np.linalg.norm(xyz - p) < 0.05  # the silent frames keep the smoothed depth
 
 
+def test_weak_audio_far_from_the_track_is_not_used(rig):
+    """After a talker fixed the track, a weak peak (below full_confidence, here 5) 1 m nearer along the
+    same ray is gated out; the talker's own peak is used again."""
+    setup, camera = AcousticSetup.from_rig(rig), rig.cameras["cam2"]
+    uv, depth, p = _talkers(rig, camera, 2, seed=31)[1]
+    far = camera.backproject(uv, np.float64(depth - 1.0))
+    track = DepthTrack(camera, setup, rig.source_box)
+    for k in range(5):
+        xyz, _, trusted = track.update(pooled_gcc(_window(rig, p, 1)), uv, 0.04 * k)
+        assert trusted
+    track.filter.noise = dataclasses.replace(track.filter.noise, full_confidence=5.0)
+    xyz, r, trusted = track.update(pooled_gcc(_window(rig, far, 3)), uv, 0.2)
+    assert abs(r.depth - (depth - 1.0)) < 0.1 and 2.0 < r.confidence < 5.0  # a weak peak at the other talker
+    assert not trusted and np.linalg.norm(xyz - p) < 0.05
+    xyz, _, trusted = track.update(pooled_gcc(_window(rig, p, 4)), uv, 0.24)
+    assert trusted and np.linalg.norm(xyz - p) < 0.05
+
+
 # --- Kalman ----------------------------------------------------------------------------------------------
 
 
@@ -204,6 +239,20 @@ def test_kalman_equals_the_textbook_filter(seed):
         kf.update(z, H, R)
     assert np.allclose(kf.x, x_ref, atol=1e-9)
     assert np.allclose(kf.P, P_ref, atol=1e-9)
+
+
+@given(st.integers(0, 2**31 - 1))
+def test_mahalanobis_distance_is_the_textbook_one(seed):
+    rng = np.random.default_rng(seed)
+    kf = ConstantVelocityKalman(KalmanNoise())
+    kf.start(rng.normal(size=3), np.eye(3) * 0.04)
+    kf.predict(float(rng.uniform(0.01, 0.5)))
+    k = int(rng.integers(1, 4))
+    H = rng.normal(size=(k, 3))
+    A = rng.normal(size=(k, k))
+    R, z = A @ A.T + 0.01 * np.eye(k), rng.normal(size=k)
+    v = z - H @ kf.x[:3]
+    assert kf.distance2(z, H, R) == pytest.approx(float(v @ np.linalg.inv(H @ kf.P[:3, :3] @ H.T + R) @ v), rel=1e-9)
 
 
 def test_transition_of_zero_time_is_the_identity():

@@ -166,6 +166,8 @@ def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
         fuse({"cam9": tracks["cam1"]}, rig, {"cam9": times["cam1"]})
     with pytest.raises(ValueError, match=r"FusionConfig\.gate_px"):
         FusionConfig(gate_px=0.0)
+    with pytest.raises(ValueError, match=r"FusionConfig\.feedback: expected one of off, on, single, got True"):
+        FusionConfig(feedback=True)  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +254,7 @@ def test_cameras_in_step_without_feedback_are_the_fusion_of_the_single_tracks(th
     from stnet.tracker import track_sequence
 
     seq = read_av163_sequence(three_cameras)
-    result = track_cameras(shipped, seq, ["cam2", "cam1", "cam3"], fusion=FusionConfig(feedback=False),
+    result = track_cameras(shipped, seq, ["cam2", "cam1", "cam3"], fusion=FusionConfig(feedback="off"),
                            progress=False)
     single = {c: track_sequence(shipped, seq, c, progress=False) for c in ("cam2", "cam1", "cam3")}
     for c, tracks in single.items():
@@ -267,24 +269,58 @@ def test_cameras_in_step_without_feedback_are_the_fusion_of_the_single_tracks(th
         _same_tracks(result.fused.per_camera[c], offline.per_camera[c])
 
 
-def test_feedback_recentres_the_camera_that_lost_the_speaker(three_cameras, shipped):
-    """cam3 starts 70 px beside the face: cam1 and cam2 fix the talker, cam3 disagrees, and with feedback
-    its crop is put on the fused point's projection; the others are never moved."""
-    from stnet.data.av163 import read_av163_sequence
-    from stnet.multicam import track_cameras
+def _recentred(result, cameras=("cam1", "cam2", "cam3")) -> dict[str, list[str]]:
+    return {c: [s for tr in result.single[c] for s in tr.state if "recentre" in s.split("+")] for c in cameras}
+
+
+def _displaced(seq, camera: str, person: str, dx: float) -> dict:
     from stnet.tracker import initial_boxes
 
-    seq = read_av163_sequence(three_cameras)
     boxes = {c: {p: b for p, (_, b) in initial_boxes(seq, c).items()} for c in seq.cameras}
-    x, y, w, h = boxes["cam3"]["person1"]
-    boxes["cam3"]["person1"] = (x - 70.0, y, w, h)
+    x, y, w, h = boxes[camera][person]
+    boxes[camera][person] = (x + dx, y, w, h)
+    return boxes
+
+
+def test_feedback_recentres_the_camera_that_lost_the_speaker(three_cameras, shipped):
+    """cam3 starts 70 px beside the face: cam1 and cam2 fix the talker, cam3 disagrees, and with feedback
+    its crop is put on the fused point's projection; the others are never moved. With one speaker,
+    "single" is "on"."""
+    from stnet.data.av163 import read_av163_sequence
+    from stnet.multicam import track_cameras
+
+    seq = read_av163_sequence(three_cameras)
+    boxes = _displaced(seq, "cam3", "person1", -70.0)
     face = seq.truth("cam3")["person1"].face_box
     truth = face[:, :2] + face[:, 2:] / 2
-    runs = {on: track_cameras(shipped, seq, ["cam1", "cam2", "cam3"], boxes, fusion=FusionConfig(feedback=on),
-                              progress=False) for on in (False, True)}
-    tags = {c: [s for tr in runs[True].single[c] for s in tr.state if "recentre" in s.split("+")]
-            for c in ("cam1", "cam2", "cam3")}
+    runs = {mode: track_cameras(shipped, seq, ["cam1", "cam2", "cam3"], boxes, fusion=FusionConfig(feedback=mode),
+                                progress=False) for mode in ("off", "on", "single")}
+    tags = _recentred(runs["on"])
     assert tags["cam3"] and not tags["cam1"] and not tags["cam2"]
-    last = {on: r.single["cam3"][0] for on, r in runs.items()}
-    errors = {on: np.linalg.norm(t.uv[-5:] - truth[t.frames[-5:]], axis=1) for on, t in last.items()}
-    assert errors[True].max() < 10.0 < errors[False].min()
+    last = {mode: r.single["cam3"][0] for mode, r in runs.items()}
+    errors = {mode: np.linalg.norm(t.uv[-5:] - truth[t.frames[-5:]], axis=1) for mode, t in last.items()}
+    assert errors["on"].max() < 10.0 < errors["off"].min()
+    _same_tracks(runs["single"].single["cam3"], runs["on"].single["cam3"])
+
+
+@pytest.fixture(scope="module")
+def two_speakers(tmp_path_factory):
+    from stnet.sim import simulate
+
+    return simulate("mot-cross", 5, tmp_path_factory.mktemp("two"), 0.6, workers=1, progress=False)
+
+
+def test_single_feedback_leaves_cameras_alone_while_two_speakers_are_tracked(two_speakers, shipped):
+    """The same displaced start with two speakers tracked from frame 0: "on" recentres the camera,
+    "single" never does, and gives the tracks of "off"."""
+    from stnet.data.av163 import read_av163_sequence
+    from stnet.multicam import track_cameras
+
+    seq = read_av163_sequence(two_speakers)
+    boxes = _displaced(seq, "cam3", "person1", -70.0)
+    runs = {mode: track_cameras(shipped, seq, ["cam1", "cam2", "cam3"], boxes, fusion=FusionConfig(feedback=mode),
+                                progress=False) for mode in ("off", "on", "single")}
+    assert _recentred(runs["on"])["cam3"]
+    assert not any(_recentred(runs["single"]).values())
+    for c in ("cam1", "cam2", "cam3"):
+        _same_tracks(runs["single"].single[c], runs["off"].single[c])

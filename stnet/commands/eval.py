@@ -44,8 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cameras", default=None, help="comma-separated cameras (default: all)")
     p.add_argument("--fuse", action="store_true",
                    help="also fuse each sequence's stnet tracks over its cameras into one 3D track per speaker "
-                        "(method stnet-fused, scored on every camera; with --feedback on also stnet-multicam, each "
-                        "camera's tracker recentred by the others; needs stnet in --methods)")
+                        "(method stnet-fused, scored on every camera; with --feedback on or single also "
+                        "stnet-multicam, each camera's tracker recentred by the others; needs stnet in --methods)")
     add_tracker_options(p)
     p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
                    help="the paper's protocol on your copy of a real corpus (with --data): its test sequences, "

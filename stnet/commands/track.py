@@ -19,7 +19,7 @@ from ..crops import ImageBox
 from ..data import Sequence, default_depths, read_av163_sequence, read_cav3d_sequence
 from ..evaluate import ground_truth
 from ..model import PAPER_THRESHOLDS, PRESETS, STNet, get_preset, load_model
-from ..multicam import FusionConfig, track_cameras, write_fused_csv, write_fused_json
+from ..multicam import FEEDBACK, FusionConfig, track_cameras, write_fused_csv, write_fused_json
 from ..observers import OBSERVERS
 from ..plots import (
     MapRecorder,
@@ -88,10 +88,11 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
                    help="3D depth: ray = the audio along the camera ray through the estimate, smoothed by a 3D "
                         "Kalman filter (default); dkmax = the depth plane of the highest vgGCF peak (the paper)")
-    p.add_argument("--feedback", choices=("on", "off"), default="on" if FusionConfig.feedback else "off",
+    p.add_argument("--feedback", choices=FEEDBACK, default=FusionConfig.feedback,
                    help="with several cameras (track --cameras, eval --fuse): on = a camera whose estimate strays "
-                        "from the point the other cameras fix is recentred on it; off = each camera on its own, "
-                        f"fused afterwards (default {'on' if FusionConfig.feedback else 'off'}; docs/tracker.md)")
+                        "from the point the other cameras fix is recentred on it; single = the same while one "
+                        "speaker is tracked; off = each camera on its own, fused afterwards "
+                        f"(default {FusionConfig.feedback}; docs/tracker.md)")
 
 
 def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConfig:
@@ -109,7 +110,7 @@ def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConf
 
 def fusion_config(args: argparse.Namespace) -> FusionConfig:
     """The `FusionConfig` of the options `add_tracker_options` added."""
-    return FusionConfig(feedback=args.feedback == "on")
+    return FusionConfig(feedback=args.feedback)
 
 
 def open_sequence(spec: str) -> Sequence:

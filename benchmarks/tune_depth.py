@@ -1,0 +1,127 @@
+"""Compare the ray depth's noise levels on validation scenes: `python -m benchmarks.tune_depth`
+
+The 3D track of each speaker (`stnet.depth.DepthTrack`) is fed by the tracker with one pooled GCC, the
+tracked pixel and the time per frame, and its output does not change the 2D tracking. So the tracker
+runs once per (sequence, camera) with the shipped weights and its defaults, those inputs are recorded
+(`--cache`, one file per view), and each variant replays them through a fresh `DepthTrack` with its
+`KalmanNoise` levels: seconds per variant instead of a tracker run. A variant is NAME=FIELD:VALUE,...
+(fields of `stnet.kalman.KalmanNoise`, starting from the tracker's). Printed: the single-camera 3D MAE
+(m, against each speaker's own ground-truth mouth on its visible frames) per view and variant, then the
+means by scene kind and camera. Tune on training-split scenes only, never on a test split.
+
+    python -m benchmarks.tune_depth data/validation --variant strict=min_confidence:6,full_confidence:6
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pickle
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+
+import stnet.tracker
+from avgeom import AcousticSetup
+from stnet.commands.eval import load_sources, select_views
+from stnet.depth import DepthTrack
+from stnet.evaluate import ground_truth
+from stnet.kalman import KalmanNoise
+from stnet.model import load_model
+from stnet.tracker import TrackerConfig, track_sequence
+
+
+class _Recording(DepthTrack):
+    """A `DepthTrack` that keeps every update's inputs: [(pooled gcc, uv (2,), t s)]."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.inputs: list[tuple] = []
+
+    def update(self, gcc, uv, t):
+        self.inputs.append((gcc.clone(), np.array(uv, dtype=float), float(t)))
+        return super().update(gcc, uv, t)
+
+
+def record(model, sequence, cam: str, config: TrackerConfig) -> dict[str, list[tuple]]:
+    """{speaker: its 3D track's inputs} of one tracker run on (sequence, cam)."""
+    trackers = []
+    with mock.patch.object(stnet.tracker, "DepthTrack", _Recording):
+        track_sequence(model, sequence, cam, config=config, progress=False,
+                       on_frame=lambda _, tracker: trackers.append(tracker) if not trackers else None)
+    return {name: s.track3d.inputs for name, s in trackers[0].speakers.items() if s.track3d is not None}
+
+
+def replay(inputs: list[tuple], sequence, cam: str, config: TrackerConfig, noise: KalmanNoise) -> list[np.ndarray]:
+    """The source positions (3,) m of a new `DepthTrack` with `noise` fed `inputs`, with the tracker's
+    z offset."""
+    rig = sequence.rig
+    track = DepthTrack(rig.cameras[cam], AcousticSetup.from_rig(rig), rig.source_box,
+                       (0.0, 0.0, config.mouth_offset_m), noise)
+    return [track.update(gcc, uv, t)[0] + np.array([0.0, 0.0, config.z_offset_m]) for gcc, uv, t in inputs]
+
+
+def parse_variant(text: str, base: KalmanNoise) -> tuple[str, KalmanNoise]:
+    """NAME=FIELD:VALUE,... -> (NAME, `base` with those float fields)."""
+    name, _, body = text.partition("=")
+    fields = {f.name for f in dataclasses.fields(KalmanNoise)}
+    changes = {}
+    for item in filter(None, body.split(",")):
+        key, _, value = item.partition(":")
+        if key not in fields:
+            raise SystemExit(f"--variant {text}: no KalmanNoise field {key!r}; fields: {', '.join(sorted(fields))}")
+        changes[key] = float(value)
+    return name, dataclasses.replace(base, **changes)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sources", nargs="+", help="splits or sequence folders (training-split scenes only)")
+    p.add_argument("--variant", action="append", default=[], help="NAME=FIELD:VALUE,... (repeatable)")
+    p.add_argument("--cameras", help="comma-separated cameras (default: all)")
+    p.add_argument("--cache", type=Path, default=Path("runs/depth-inputs"),
+                   help="folder of the recorded inputs, one file per view (reused when present)")
+    args = p.parse_args()
+    model = load_model(None)
+    config = TrackerConfig.for_model(model)
+    variants = [("default", config.kalman)] + [parse_variant(v, config.kalman) for v in args.variant]
+    args.cache.mkdir(parents=True, exist_ok=True)
+    cameras = args.cameras.split(",") if args.cameras else None
+    rows = []
+    print("| view | " + " | ".join(name for name, _ in variants) + " |")
+    print("|---|" + "---|" * len(variants))
+    for seq, cam in select_views(load_sources(args.sources), cameras, False):
+        path = args.cache / f"{seq.name}-{cam}.pkl"
+        if path.is_file():
+            inputs = pickle.loads(path.read_bytes())
+        else:
+            inputs = record(model, seq, cam, config)
+            path.write_bytes(pickle.dumps(inputs))
+        truth = ground_truth(seq, cam)
+        times = seq.frame_times(cam)
+        errors = []
+        for _, noise in variants:
+            e = []
+            for speaker, speaker_inputs in inputs.items():
+                k = truth.persons.index(speaker)
+                for (_, _, t), xyz in zip(speaker_inputs, replay(speaker_inputs, seq, cam, config, noise), strict=True):
+                    g = truth.xyz[int(np.argmin(np.abs(times - t))), k]
+                    if np.isfinite(g).all():
+                        e.append(float(np.linalg.norm(xyz - g)))
+            errors.append(float(np.mean(e)) if e else math.nan)
+        rows.append((seq.name, cam, errors))
+        print(f"| {seq.name} {cam} | " + " | ".join(f"{x:.3f}" for x in errors) + " |", flush=True)
+    print("\n| views | n | " + " | ".join(name for name, _ in variants) + " |")
+    print("|---|---|" + "---|" * len(variants))
+    kinds = sorted({name.rsplit("-", 1)[0] for name, _, _ in rows})
+    groups = [(kind, [r for r in rows if r[0].rsplit("-", 1)[0] == kind]) for kind in kinds]
+    groups += [(c, [r for r in rows if r[1] == c]) for c in sorted({r[1] for r in rows})] + [("all", rows)]
+    for label, group in groups:
+        means = np.nanmean(np.array([r[2] for r in group]), axis=0)
+        print(f"| {label} | {len(group)} | " + " | ".join(f"{m:.4f}" for m in means) + " |")
+
+
+if __name__ == "__main__":
+    main()
