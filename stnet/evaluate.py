@@ -47,7 +47,8 @@ METHOD_DESCRIPTIONS = {
     "stnet-fused": "the stnet tracks of every camera of the sequence fused into one 3D track per speaker "
                    "(`stnet.multicam`), projected back into each camera (`--fuse`)",
     "stnet-multicam": "each camera's own STNet tracker while the cameras are tracked in step and a camera that "
-                      "strays from the others' fused point is recentred on it (`--fuse` with `--feedback on`)",
+                      "strays from the others' fused point is recentred on it (`--fuse`, `--feedback on`, or "
+                      "`single`: only while one speaker is tracked)",
 }
 """What each method name in the tables means (the legend of metrics.md and results.md)."""
 
