@@ -47,19 +47,19 @@ class _Recording(DepthTrack):
 
 def record(model, sequence, cam: str, config: TrackerConfig) -> dict[str, list[tuple]]:
     """{speaker: its 3D track's inputs} of one tracker run on (sequence, cam)."""
-    trackers = []
+    seen: dict[str, stnet.tracker.StreamingTracker] = {}
     with mock.patch.object(stnet.tracker, "DepthTrack", _Recording):
         track_sequence(model, sequence, cam, config=config, progress=False,
-                       on_frame=lambda _, tracker: trackers.append(tracker) if not trackers else None)
-    return {name: s.track3d.inputs for name, s in trackers[0].speakers.items() if s.track3d is not None}
+                       on_frame=lambda _, tracker: seen.setdefault("tracker", tracker))
+    return {name: s.track3d.inputs for name, s in seen["tracker"].speakers.items() if s.track3d is not None}
 
 
-def replay(inputs: list[tuple], sequence, cam: str, config: TrackerConfig, noise: KalmanNoise) -> list[np.ndarray]:
+def replay(inputs: list[tuple], sequence, cam: str, setup: AcousticSetup, config: TrackerConfig,
+           noise: KalmanNoise) -> list[np.ndarray]:
     """The source positions (3,) m of a new `DepthTrack` with `noise` fed `inputs`, with the tracker's
-    z offset."""
+    z offset; `setup`: the sequence rig's `AcousticSetup`."""
     rig = sequence.rig
-    track = DepthTrack(rig.cameras[cam], AcousticSetup.from_rig(rig), rig.source_box,
-                       (0.0, 0.0, config.mouth_offset_m), noise)
+    track = DepthTrack(rig.cameras[cam], setup, rig.source_box, (0.0, 0.0, config.mouth_offset_m), noise)
     return [track.update(gcc, uv, t)[0] + np.array([0.0, 0.0, config.z_offset_m]) for gcc, uv, t in inputs]
 
 
@@ -99,14 +99,14 @@ def main() -> None:
         else:
             inputs = record(model, seq, cam, config)
             path.write_bytes(pickle.dumps(inputs))
-        truth = ground_truth(seq, cam)
-        times = seq.frame_times(cam)
+        truth, times, setup = ground_truth(seq, cam), seq.frame_times(cam), AcousticSetup.from_rig(seq.rig)
         errors = []
         for _, noise in variants:
             e = []
             for speaker, speaker_inputs in inputs.items():
                 k = truth.persons.index(speaker)
-                for (_, _, t), xyz in zip(speaker_inputs, replay(speaker_inputs, seq, cam, config, noise), strict=True):
+                replayed = replay(speaker_inputs, seq, cam, setup, config, noise)
+                for (_, _, t), xyz in zip(speaker_inputs, replayed, strict=True):
                     g = truth.xyz[int(np.argmin(np.abs(times - t))), k]
                     if np.isfinite(g).all():
                         e.append(float(np.linalg.norm(xyz - g)))

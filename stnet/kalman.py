@@ -124,22 +124,24 @@ class ConstantVelocityKalman:
         """Squared Mahalanobis distance of measurement z (k,) = H (k, 3) position + noise (R (k, k)) from
         the filter's prediction: v^T S^-1 v, v = z - H x, S = H P H^T + R (chi-square, k degrees of
         freedom, for a measurement the model explains)."""
-        if self.x is None or self.P is None:
-            raise RuntimeError("distance2: start the filter first")
-        Hx = np.hstack([H, np.zeros_like(H)])
-        v = z - Hx @ self.x
-        return float(v @ np.linalg.solve(Hx @ self.P @ Hx.T + R, v))
+        _, v, S = self._innovation(z, H, R, "distance2")
+        return float(v @ np.linalg.solve(S, v))
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
         """Measurement z (k,) = H (k, 3) position + noise of covariance R (k, k)."""
-        if self.x is None or self.P is None:
-            raise RuntimeError("update: start the filter first")
-        Hx = np.hstack([H, np.zeros_like(H)])
-        S = Hx @ self.P @ Hx.T + R
+        Hx, v, S = self._innovation(z, H, R, "update")
         K = np.linalg.solve(S, Hx @ self.P).T  # P H^T S^-1 (S and P symmetric)
-        self.x = self.x + K @ (z - Hx @ self.x)
+        self.x = self.x + K @ v
         I_KH = np.eye(6) - K @ Hx
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # Joseph form: stays symmetric positive definite
+
+    def _innovation(self, z: np.ndarray, H: np.ndarray, R: np.ndarray,
+                    caller: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(H padded to the state (k, 6), innovation v = z - H x (k,), its covariance S = H P H^T + R)."""
+        if self.x is None or self.P is None:
+            raise RuntimeError(f"{caller}: start the filter first")
+        Hx = np.hstack([H, np.zeros_like(H)])
+        return Hx, z - Hx @ self.x, Hx @ self.P @ Hx.T + R
 
 
 def transition(dt: float, accel: float) -> tuple[np.ndarray, np.ndarray]:
