@@ -208,12 +208,13 @@ class DepthTrack:
         found = _search(field, *line, self.box, self.step, REFINE_STEP)
         trusted = bool(found.confidence >= noise.min_confidence and np.isfinite(found.depth))
         weak = found.confidence < noise.full_confidence
-        audio = refine_peak(field, found.point, self.box)[0].numpy() if trusted else None
         origin, direction = (v.numpy() for v in line)
         if self.ray_measures and self.heard and _distance_to_line(kf.position, origin, direction) > noise.restart_m:
             self.heard = False  # the image track jumped away from the 3D track: start again on the new ray
+        usable = trusted and (self.heard or not weak)  # a weak peak never starts the track
+        audio = refine_peak(field, found.point, self.box)[0].numpy() if usable else None
         if not self.heard:  # no audio used yet: (re)start on the ray, at a confident audio point if any
-            if audio is not None and not weak:
+            if audio is not None:
                 kf.start(audio, np.eye(3) * noise.sigma_audio**2)
                 self.heard = True
                 return kf.position, found, True

@@ -204,7 +204,6 @@ class _Speaker:
     size: tuple[float, float] = (0.0, 0.0)
     history: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     """The last frames not coasted: (t s, u px, v px, visual peak score)."""
-    coasting: bool = False
     coast_start: float | None = None
     """t s of the first frame of the current coast (None while not coasting)."""
     recentred: bool = False
@@ -218,6 +217,11 @@ class _Speaker:
     MAX_COAST_S) until a peak appears."""
     lost: int = 0
     """Frames in a row without a face ("no-face"; `TrackerConfig.reacquire`)."""
+
+    @property
+    def coasting(self) -> bool:
+        """Whether the speaker coasts (`TrackerConfig.separation`)."""
+        return self.coast_start is not None
 
     @property
     def side(self) -> float:
@@ -312,8 +316,8 @@ class StreamingTracker:
     def recentre(self, speaker: str, uv: tuple[float, float]) -> None:
         """Put `speaker`'s next search crop at uv (u, v) px, where other evidence places it (the fused
         point of several cameras: `stnet.multicam`): its template goes back to the initial one, its recent
-        motion is forgotten, an external observer restarts there, and its next estimate is tagged
-        "recentre"."""
+        motion is forgotten, a coast ends (the coast limit counts anew), an external observer restarts
+        there, and its next estimate is tagged "recentre"."""
         if speaker not in self.speakers:
             raise KeyError(f"speaker: {speaker!r} is not tracked; tracked: {', '.join(self.speakers) or 'none'}")
         if not all(math.isfinite(c) for c in uv):
@@ -322,7 +326,7 @@ class StreamingTracker:
         state.centre = (float(uv[0]), float(uv[1]))
         state.template = state.initial
         state.history.clear()
-        state.coasting, state.recentred = False, True
+        state.coast_start, state.recentred = None, True
         if self.last_image is not None:
             self._start_observer(state, self.last_image, state.centre)
 
@@ -366,7 +370,6 @@ class StreamingTracker:
             for i, s in enumerate(ids):
                 position_i, restart = placed[i]
                 state = self.speakers[s]
-                state.coasting = coast[i]
                 if state.note_coast(coast[i], t) and self._external(state):
                     state.set_aside = True  # its observer stayed with the speaker it met
                 state.lost = state.lost + 1 if "no-face" in tagged[i] else 0

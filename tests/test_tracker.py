@@ -185,8 +185,10 @@ def test_recentre_moves_the_next_crop_and_says_so(model, rig, seq):
     tracker.add_speaker("p", seq.frame(CAM, 0), tuple(box))
     state = tracker.speakers["p"]
     state.template = torch.zeros_like(state.initial)  # as after a template update
+    state.coast_start = 0.0  # as while coasting
     tracker.recentre("p", (120.0, 90.0))
     assert state.centre == (120.0, 90.0) and state.template is state.initial and not state.history
+    assert not state.coasting and state.coast_start is None  # the coast ends: its limit counts anew
     (e,) = tracker.push_frame(seq.frame(CAM, 1), float(seq.frame_times(CAM)[1]))
     assert "recentre" in _tags(e.state)
     (e,) = tracker.push_frame(seq.frame(CAM, 2), float(seq.frame_times(CAM)[2]))
