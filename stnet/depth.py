@@ -228,7 +228,7 @@ class DepthTrack:
         if audio is not None:
             R = np.eye(3) * noise.audio_sigma(found.confidence) ** 2
             if weak and kf.distance2(audio, np.eye(3), R) > noise.audio_gate:  # a weak peak far from the track
-                audio, trusted = None, False
+                trusted = False
             else:
                 kf.update(audio, np.eye(3), R)
         kf.confine(*(np.asarray(b, dtype=float) for b in self.box))

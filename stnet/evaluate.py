@@ -177,10 +177,10 @@ def runs(views: list[tuple[Sequence, str]], model: STNet | None, methods: tuple[
 def fused_runs(stnet_runs: list[Run], model: STNet, fusion: FusionConfig | None = None,
                config: TrackerConfig | None = None) -> Iterator[Run]:
     """The "stnet-fused" runs: per sequence, its cameras among `stnet_runs` fused into one 3D track per
-    speaker, one run per camera with the fused tracks projected into it. With `fusion.feedback` ("on" or
-    "single") the
-    cameras are tracked again in step (`stnet.multicam.track_cameras`), and each camera's own tracks of
-    that run follow as "stnet-multicam"; without it the runs' tracks are fused (`stnet.multicam.fuse`)."""
+    speaker, one run per camera with the fused tracks projected into it. With `fusion.feedback` "on" or
+    "single" the cameras are tracked again in step (`stnet.multicam.track_cameras`), and each camera's own
+    tracks of that run follow as "stnet-multicam"; with "off" the runs' tracks are fused
+    (`stnet.multicam.fuse`)."""
     fusion = fusion or FusionConfig()
     groups: dict[str, list[Run]] = {}
     for r in stnet_runs:
