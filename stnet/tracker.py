@@ -39,6 +39,7 @@ from tqdm import tqdm
 from avgeom import VGGCF, AcousticMaps, AcousticSetup, GCCStream, Rig, Selection, vggcf
 from avgeom.framing import Framing
 
+from .appearance import ColourBins, bhattacharyya, body_box
 from .crops import ImageBox, box_centre, search_crop, template
 from .data import AudioSource, Sequence, default_depths
 from .depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
@@ -97,6 +98,15 @@ class TrackerConfig:
     the best peak above θv not within `separation` face sides of another tracked speaker becomes the
     estimate and the next crop's centre ("reacquire"); 0 = off (the default 5 was chosen on validation
     scenes: docs/tracker.md).
+    colour_margin: identity by the colour of the clothes (`stnet.appearance`), while several speakers are
+    tracked: each speaker's reference is the colour histogram of the box under its face, taken on the
+    first such frame with the box inside the image and no other speaker near. Where the clothes under a
+    speaker's estimate match another speaker's reference better than its own by more than this
+    Bhattacharyya margin, it is on the other person ("stray", counted as lost for `reacquire`); the
+    `reacquire` scan, which then also runs while the speaker coasts, takes the best peak whose clothes
+    match the speaker's reference, down to COLOUR_SCORE x θv (`StreamingTracker._scan`). A speaker whose
+    reference is within the margin of another's (look-alikes) is told apart by its template alone. 0 =
+    off.
     """
 
     theta1: float = PAPER_THRESHOLDS.theta1
@@ -120,6 +130,7 @@ class TrackerConfig:
     coast_rule: Literal["appearance", "motion"] = "motion"
     renew_edge_template: bool = True
     reacquire: int = 5
+    colour_margin: float = 0.2
 
     @classmethod
     def for_model(cls, model: STNet, **changes: Any) -> TrackerConfig:
@@ -152,12 +163,16 @@ class TrackerConfig:
             raise ValueError(f"patience: expected an integer >= 0 frames (0 = off), got {self.patience!r}")
         if not (isinstance(self.reacquire, int) and self.reacquire >= 0):
             raise ValueError(f"reacquire: expected an integer >= 0 frames (0 = off), got {self.reacquire!r}")
+        if not 0 <= self.colour_margin < 1:
+            raise ValueError(f"colour_margin: expected a Bhattacharyya margin in [0, 1) (0 = off), "
+                             f"got {self.colour_margin}")
 
 
 class Estimate(NamedTuple):
     """One speaker in one frame: image (u, v) px, world (x, y, z) m, quality q in (0, 1), and the state:
     tags joined by "+", the conditions "bad-frame", "no-audio", "no-face", "clamped", "no-depth" first, then the action
-    "update" or "reset"; "restart" when an external observer was restarted at the estimate, "reacquire" when
+    "update" or "reset"; "stray" when its clothes match another speaker's better than its own
+    (`TrackerConfig.colour_margin`); "restart" when an external observer was restarted at the estimate, "reacquire" when
     a lost speaker was found again elsewhere in the image (`TrackerConfig.reacquire`), "coast" when the
     estimate is the speaker's motion while another speaker holds its place, "renew" when a template cut at
     the image edge was taken again inside it, "recentre" when the crop was put where other cameras place
@@ -187,6 +202,17 @@ MAX_COAST_S = 1.5
 MOTION_TIE = 0.5
 """coast_rule "motion": estimates' distances from their predicted motion closer than this many face sides
 are a tie, which appearance decides."""
+COLOUR_MATCH = 0.75
+"""colour_margin: the least Bhattacharyya coefficient between a re-acquired place's clothes and the
+speaker's reference."""
+COLOUR_SCORE = 0.5
+"""colour_margin: a re-acquired place's visual peak score is at least this fraction of θv (clothes alone
+are fooled by furniture of their colour)."""
+COLOUR_CLEAR = 2.0
+"""colour_margin: a speaker's clothing reference is taken only with every other speaker's estimate at
+least this many face sides away."""
+COLOURS = ColourBins()
+"""The bins of the clothing histograms."""
 
 
 @dataclass
@@ -216,7 +242,9 @@ class _Speaker:
     """Whether the external observer is set aside (`TrackerConfig.patience`, or a coast longer than
     MAX_COAST_S) until a peak appears."""
     lost: int = 0
-    """Frames in a row without a face ("no-face"; `TrackerConfig.reacquire`)."""
+    """Frames in a row without a face ("no-face") or on another person ("stray"; `TrackerConfig.reacquire`)."""
+    colour: np.ndarray | None = None
+    """The clothing reference histogram (COLOURS.count,) (`TrackerConfig.colour_margin`), None until taken."""
 
     @property
     def coasting(self) -> bool:
@@ -342,6 +370,7 @@ class StreamingTracker:
         tags = []
         if image is None:
             image, tags = self.last_image, ["bad-frame"]
+            assert image is not None  # add_speaker keeps its image, and a speaker is tracked
         else:
             _check_image(image, self.image_shape)
             self.last_image = image
@@ -349,6 +378,7 @@ class StreamingTracker:
         if not complete:
             tags.append("no-audio")
         ids = list(self.speakers)
+        colours = self._take_colours(image)
         seen = [self._observe(self.speakers[s], None if "bad-frame" in tags else image) for s in ids]
         with _inference(self.model):
             templates = torch.cat([self.speakers[s].template for s in ids])
@@ -370,20 +400,25 @@ class StreamingTracker:
             for i, s in enumerate(ids):
                 position_i, restart = placed[i]
                 state = self.speakers[s]
+                fit = self._colour_fit(image if colours else None, s, position_i)
+                if not coast[i] and fit is not None and fit[1] - fit[0] > self.config.colour_margin:
+                    tagged[i].append("stray")
                 if state.note_coast(coast[i], t) and self._external(state):
                     state.set_aside = True  # its observer stayed with the speaker it met
-                state.lost = state.lost + 1 if "no-face" in tagged[i] else 0
-                if coast[i]:
+                state.lost = state.lost + 1 if "no-face" in tagged[i] or "stray" in tagged[i] else 0
+                found = None
+                if self._lost_long(state, tagged[i]) and (not coast[i] or fit is not None):
+                    others = [placed[j][0] for j in range(len(ids)) if j != i]
+                    found = self._scan(image, s, others, colours)
+                if found is not None:
+                    position_i = found
+                    restart = (float(found[0]), float(found[1])) if state.observer is not None else None
+                    state.history.clear()  # its motion so far led away from it
+                    state.coast_start, coast[i] = None, False
+                    tagged[i].append("reacquire")
+                elif coast[i]:
                     position_i, restart = self._clamp(state.predict(t)), None
                     tagged[i].append("coast")
-                elif self._lost_long(state, tagged[i]):
-                    others = [placed[j][0] for j in range(len(ids)) if j != i]
-                    found = self._scan(image, state, others)
-                    if found is not None:
-                        position_i = found
-                        restart = (float(found[0]), float(found[1])) if state.observer is not None else None
-                        state.history.clear()  # its motion so far led away from it
-                        tagged[i].append("reacquire")
                 if not coast[i]:
                     state.remember(t, position_i, self.last_peaks[s][0])
                 out.append(self._finish(s, image, position_i, faces[i], maps[i], float(quality[i]), tagged[i], gcc,
@@ -395,23 +430,74 @@ class StreamingTracker:
         every = self.config.reacquire
         return every > 0 and state.lost > 0 and state.lost % every == 0 and "bad-frame" not in tags
 
-    def _scan(self, image: np.ndarray, state: _Speaker, others: list[Tensor]) -> Tensor | None:
-        """The image position (2,) px where `state`'s template matches best over search crops tiling
-        `image`: the highest visual peak at or above θv that lies in the image and at least `separation` x
-        the speaker's face side from each of `others` (other speakers' estimates, (2,) px); None where
-        there is none."""
+    def _scan(self, image: np.ndarray, speaker: str, others: list[Tensor], colours: bool) -> Tensor | None:
+        """The image position (2,) px where `speaker`'s template matches best over search crops tiling
+        `image`: the highest visual peak that lies in the image and at least `separation` x the speaker's
+        face side from each of `others` (other speakers' estimates, (2,) px), and that is at or above θv;
+        with `colours` (`colour_margin`) and the speaker's clothing reference, instead the highest peak
+        at or above COLOUR_SCORE x θv whose clothes match the reference (`_colour_fit`: at least
+        COLOUR_MATCH, and by the margin better than any other speaker's). None where there is none."""
+        state = self.speakers[speaker]
         centres = self.scan_centres
         _, observation, origins = self._look(image, centres, state.template.expand(len(centres), -1, -1, -1))
         peaks = origins + observation.center.double()
         apart = self.config.separation * state.scale
+        by_colour = colours and self._distinct(speaker) is not None
+        theta_v = self.model.config.theta_v
+        floor = COLOUR_SCORE * theta_v if theta_v is not None else -math.inf
         for i in torch.argsort(observation.score, descending=True).tolist():
-            if not bool(observation.found[i]):
+            if not (bool(observation.found[i]) or (by_colour and float(observation.score[i]) >= floor)):
                 break
             u, v = float(peaks[i, 0]), float(peaks[i, 1])
             inside = 0 <= u < self.camera.width and 0 <= v < self.camera.height
-            if inside and all(float(torch.linalg.vector_norm(peaks[i] - o)) >= apart for o in others):
+            if not (inside and all(float(torch.linalg.vector_norm(peaks[i] - o)) >= apart for o in others)):
+                continue
+            fit = self._colour_fit(image, speaker, peaks[i]) if by_colour else None
+            if not by_colour or (fit is not None and fit[0] >= COLOUR_MATCH
+                                 and fit[0] - fit[1] >= self.config.colour_margin):
                 return peaks[i]
         return None
+
+    def _take_colours(self, image: np.ndarray) -> bool:
+        """Whether clothes tell speakers apart in this frame (`colour_margin` > 0 and several speakers);
+        if so, first the clothing reference of each speaker that has none yet is taken in `image`, where
+        its box lies inside the image and every other speaker is at least COLOUR_CLEAR face sides away."""
+        if self.config.colour_margin <= 0 or len(self.speakers) < 2:
+            return False
+        for speaker, state in self.speakers.items():
+            x, y, w, h = body_box(state.centre, state.side or state.scale)
+            inside = x >= 0 and y >= 0 and x + w <= self.camera.width and y + h <= self.camera.height
+            clear = all(math.dist(state.centre, other.centre) >= COLOUR_CLEAR * state.scale
+                        for name, other in self.speakers.items() if name != speaker)
+            if state.colour is None and inside and clear:
+                state.colour = COLOURS.histogram(image, (x, y, w, h))
+        return True
+
+    def _distinct(self, speaker: str) -> np.ndarray | None:
+        """`speaker`'s clothing reference where it differs from every other speaker's by the margin (a
+        Bhattacharyya coefficient below 1 - `colour_margin`), else None: look-alikes are told apart by
+        nothing but their template."""
+        mine = self.speakers[speaker].colour
+        others = [o.colour for name, o in self.speakers.items() if name != speaker and o.colour is not None]
+        if mine is None or any(float(bhattacharyya(mine, o)) >= 1 - self.config.colour_margin for o in others):
+            return None
+        return mine
+
+    def _colour_fit(self, image: np.ndarray | None, speaker: str, uv: Tensor) -> tuple[float, float] | None:
+        """How the clothes in `image` under a face of `speaker`'s side at uv (2,) px match its own reference
+        and the best of the other speakers' (Bhattacharyya coefficients; 0 where no other has one); None
+        without an image, without a reference of its own that is `_distinct`, or where the box holds no
+        pixel of the image."""
+        state = self.speakers[speaker]
+        mine = self._distinct(speaker)
+        if image is None or mine is None:
+            return None
+        hist = COLOURS.histogram(image, body_box((float(uv[0]), float(uv[1])), state.side or state.scale))
+        if not hist.any():
+            return None
+        others = [float(bhattacharyya(hist, o.colour)) for name, o in self.speakers.items()
+                  if name != speaker and o.colour is not None]
+        return float(bhattacharyya(hist, mine)), max(others, default=0.0)
 
     def _look(self, image: np.ndarray, centres: list[tuple[float, float]],
               templates: Tensor) -> tuple[VisualFeatures, VisualObservation, Tensor]:

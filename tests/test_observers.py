@@ -231,8 +231,9 @@ def test_thresholds_paper_option_restores_the_paper(model, tmp_path):
     paper = tracker_config(p.parse_args(["--thresholds", "paper"]), calibrated)
     assert (paper.theta1, paper.theta2) == PAPER_THRESHOLDS and calibrated.config.theta_v == 0.3
     assert tracker_config(p.parse_args(["--theta2", "0.5"]), calibrated).theta2 == 0.5
-    options = tracker_config(p.parse_args(["--observer", "csrt", "--patience", "5", "--reacquire", "0"]), calibrated)
-    assert (options.observer, options.patience, options.reacquire) == ("csrt", 5, 0)
+    options = tracker_config(p.parse_args(["--observer", "csrt", "--patience", "5", "--reacquire", "0",
+                                           "--colour-margin", "0.3"]), calibrated)
+    assert (options.observer, options.patience, options.reacquire, options.colour_margin) == ("csrt", 5, 0, 0.3)
     assert tracker_config(p.parse_args([]), calibrated).reacquire == TrackerConfig.reacquire
 
 

@@ -10,9 +10,6 @@ from hypothesis import strategies as st
 
 from stnet.baselines.pf import (
     PFConfig,
-    bhattacharyya,
-    box_histograms,
-    colour_bins,
     modality_weights,
     systematic_resample,
     track_pf,
@@ -32,27 +29,6 @@ def test_systematic_resampling_keeps_each_share_to_one_copy(raw, seed):
     counts = np.bincount(systematic_resample(w, np.random.default_rng(seed)), minlength=len(w))
     assert counts.sum() == len(w)
     assert np.all(np.abs(counts - len(w) * w) < 1 + 1e-9)  # floor or ceil of N w_i
-
-
-def test_histograms_are_the_plain_count_and_bins_split_dark_from_colour():
-    config = PFConfig()
-    rng = np.random.default_rng(0)
-    frame = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
-    frame[:10] = 0  # dark rows: value bin 0
-    frame[10:20, :10] = (255, 0, 0)  # pure red: hue 0, full saturation
-    bins = colour_bins(frame, config)
-    n_hs = config.hue_bins * config.sat_bins
-    assert (bins[:10] == n_hs).all()
-    assert (bins[10:20, :10] == config.sat_bins - 1).all()
-    boxes = np.array([[3.0, 5.0, 20.0, 12.0], [45.0, 30.0, 20.0, 20.0], [60.0, 0.0, 5.0, 5.0], [np.nan, 0, 4, 4]])
-    hist = box_histograms(bins, boxes, n_hs + config.val_bins)
-    expected = np.bincount(bins[5:17, 3:23].ravel(), minlength=hist.shape[1]) / 240
-    np.testing.assert_allclose(hist[0], expected)
-    clipped = bins[30:40, 45:50].ravel()  # the part inside the image
-    np.testing.assert_allclose(hist[1], np.bincount(clipped, minlength=hist.shape[1]) / clipped.size)
-    assert not hist[2:].any()  # outside the image, not finite: no pixels
-    np.testing.assert_allclose(bhattacharyya(hist[:2], hist[0]), [1.0, bhattacharyya(hist[1], hist[0])])
-    assert bhattacharyya(hist[0], hist[0]) == pytest.approx(1.0)
 
 
 def test_fusion_hands_over_to_the_reliable_modality():

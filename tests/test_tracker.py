@@ -237,11 +237,96 @@ def test_a_lost_speaker_is_reacquired_over_the_whole_image(rig):
     assert ["reacquire" in _tags(s) for s in every2.state[1:3]] == [False, True]
     tracker = StreamingTracker(finder, rig, CAM, DEPTHS, dataclasses.replace(own, reacquire=1))
     tracker.add_speaker("p", seq.frame(CAM, 0), tuple(seq.truth(CAM)["person1"].face_box[0]))
-    state = tracker.speakers["p"]
-    assert tracker._scan(seq.frame(CAM, 2), state, []).tolist() == pytest.approx(truth[2].tolist(), abs=0.5)
-    assert tracker._scan(seq.frame(CAM, 2), state, [torch.tensor(truth[2] + 5.0)]) is None  # on another speaker
+    assert tracker._scan(seq.frame(CAM, 2), "p", [], False).tolist() == pytest.approx(truth[2].tolist(), abs=0.5)
+    assert tracker._scan(seq.frame(CAM, 2), "p", [torch.tensor(truth[2] + 5.0)], False) is None  # on another speaker
     with pytest.raises(ValueError, match="reacquire"):
         TrackerConfig(reacquire=-1)
+
+
+BLUE, YELLOW = (40, 60, 220), (230, 210, 40)
+A, B = (80.0, 60.0), (280.0, 60.0)
+
+
+def _dressed(faces, shirts, radii=(10, 10), height=288, width=360):
+    """A grey RGB frame with a red face disk per person (the red finder sees it) and a shirt under it."""
+    image = np.full((height, width, 3), 128, np.uint8)
+    v, u = np.mgrid[0:height, 0:width]
+    for (cu, cv), shirt, r in zip(faces, shirts, radii):
+        image[(np.abs(u - cu) <= 14) & (v >= cv + 11) & (v <= cv + 80)] = shirt
+        image[(u - cu) ** 2 + (v - cv) ** 2 <= r**2] = (230, 40, 40)
+    return image
+
+
+def _two_dressed(rig, margin, faces=(A, B), **changes):
+    """The red finder tracking a (blue shirt) and b (yellow shirt), 20 px faces, with `colour_margin`."""
+    config = TrackerConfig(observer="stnet", depth="dkmax", colour_margin=margin, **changes)
+    tracker = StreamingTracker(_red_finder(), rig, CAM, DEPTHS, config)
+    image = _dressed(faces, (BLUE, YELLOW))
+    for name, (u, v) in zip("ab", faces):
+        tracker.add_speaker(name, image, (u - 10, v - 10, 20, 20))
+    return tracker, image
+
+
+def test_clothes_tell_two_speakers_apart(rig):
+    """Each speaker's clothing reference is taken under its face; at a place, the clothes fit the one who
+    wears them."""
+    tracker, image = _two_dressed(rig, 0.2)
+    assert tracker._take_colours(image)
+    assert tracker._colour_fit(image, "a", torch.tensor(A)) == pytest.approx((1.0, 0.0))  # blue, yellow: disjoint
+    assert tracker._colour_fit(image, "a", torch.tensor(B)) == pytest.approx((0.0, 1.0))  # on b's clothes: stray
+    assert tracker._colour_fit(None, "a", torch.tensor(A)) is None
+    assert not _two_dressed(rig, 0.0)[0]._take_colours(image)  # off
+    alone = StreamingTracker(_red_finder(), rig, CAM, DEPTHS, tracker.config)
+    alone.add_speaker("a", image, (A[0] - 10, A[1] - 10, 20, 20))
+    assert not alone._take_colours(image)  # one speaker: nobody to tell apart
+    with pytest.raises(ValueError, match="colour_margin"):
+        TrackerConfig(colour_margin=1.0)
+
+
+def test_a_clothing_reference_waits_for_clothes_in_view_and_clear_of_others(rig):
+    low = (280.0, 250.0)  # b's clothes box would leave the image at the bottom
+    tracker, image = _two_dressed(rig, 0.2, faces=(A, low))
+    tracker._take_colours(image)
+    assert tracker.speakers["a"].colour is not None and tracker.speakers["b"].colour is None
+    tracker.speakers["b"].centre = B
+    tracker._take_colours(_dressed((A, B), (BLUE, YELLOW)))
+    assert tracker.speakers["b"].colour is not None
+    near, image = _two_dressed(rig, 0.2, faces=(A, (A[0] + 30, A[1])))  # 1.5 face sides apart
+    near._take_colours(image)
+    assert all(s.colour is None for s in near.speakers.values())
+
+
+def test_a_scan_by_clothes_finds_the_speaker_where_another_face_matches_better(rig):
+    """The red finder scores b's larger face higher; by its clothes a is found at its own place, and not
+    at all where its place is taken or only its shirt's colour is there, without a face."""
+    tracker, _ = _two_dressed(rig, 0.2)
+    tracker._take_colours(_dressed((A, B), (BLUE, YELLOW)))
+    image = _dressed((A, B), (BLUE, YELLOW), radii=(10, 12))
+    assert tracker._scan(image, "a", [], False).tolist() == pytest.approx(list(B), abs=0.5)  # no colours
+    assert tracker._scan(image, "a", [], True).tolist() == pytest.approx(list(A), abs=0.5)
+    assert tracker._scan(image, "a", [torch.tensor(A)], True) is None  # a's place is another speaker's
+    faint = _dressed((A, B), (BLUE, YELLOW), radii=(2, 12))  # a's face: 13 red pixels, below the finder's 20
+    assert tracker._scan(faint, "a", [], False).tolist() == pytest.approx(list(B), abs=0.5)
+    assert tracker._scan(faint, "a", [], True).tolist() == pytest.approx(list(A), abs=0.5)
+    twins, _ = _two_dressed(rig, 0.2)  # both in blue: the clothes cannot tell, the template does
+    twin_image = _dressed((A, B), (BLUE, BLUE), radii=(10, 12))
+    twins._take_colours(twin_image)
+    assert twins._distinct("a") is None and twins._colour_fit(twin_image, "a", torch.tensor(B)) is None
+    assert twins._scan(twin_image, "a", [], True).tolist() == pytest.approx(list(B), abs=0.5)
+    shirt_only = _dressed((B,), (YELLOW,), radii=(12,))
+    shirt_only[120:200, 60:100] = BLUE  # blue furniture, no face
+    assert tracker._scan(shirt_only, "a", [], True) is None
+
+
+def test_a_speaker_whose_place_wears_another_speakers_clothes_strays(rig):
+    tracker, image = _two_dressed(rig, 0.2, reacquire=1)
+    tracker.push_frame(image, 0.4)  # takes both references
+    swapped = _dressed((A,), (YELLOW,))
+    swapped[:200, :160][np.all(swapped[:200, :160] == 128, axis=-1)] = YELLOW  # a's whole crop in b's colour
+    out = {e.speaker: _tags(e.state) for e in tracker.push_frame(swapped, 0.44)}
+    assert "stray" in out["a"] and "reacquire" not in out["a"]  # no blue clothes anywhere to go to
+    assert "stray" not in out["b"]
+    assert tracker.speakers["a"].lost == 1
 
 
 def test_box_outside_the_image_is_refused(model, rig, seq):

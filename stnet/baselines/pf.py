@@ -32,12 +32,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import torch
 
 from avgeom import AcousticSetup, Camera, GCCStream, GCFOperator, gcf_at, room_grid
 
+from ..appearance import ColourBins, bhattacharyya, box_histograms
 from ..crops import ImageBox
 from ..data.sequence import Sequence
 from ..fields import integer_field, real_field
@@ -95,37 +95,10 @@ class PFConfig:
 
 
 def colour_bins(frame: np.ndarray, config: PFConfig) -> np.ndarray:
-    """Histogram bin of every pixel of an RGB frame (H, W, 3) uint8 -> (H, W) int64 (Pérez et al.): hue x
-    saturation bins for pixels with enough saturation and value, else one of `val_bins` value bins."""
-    hsv = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2HSV)  # H in [0, 180), S, V in [0, 255]
-    h, s, v = (hsv[..., i].astype(np.int64) for i in range(3))
-    hs = np.minimum(h * config.hue_bins // 180, config.hue_bins - 1) * config.sat_bins \
-        + np.minimum(s * config.sat_bins // 256, config.sat_bins - 1)
-    dark = config.hue_bins * config.sat_bins + np.minimum(v * config.val_bins // 256, config.val_bins - 1)
-    coloured = (s >= config.min_saturation * 255) & (v >= config.min_value * 255)
-    return np.where(coloured, hs, dark)
-
-
-def box_histograms(bins: np.ndarray, boxes: np.ndarray, n_bins: int) -> np.ndarray:
-    """Normalised histograms (N, n_bins) of `bins` (H, W) inside boxes (N, 4) (x, y, w, h) px; a box that
-    is not finite or holds no pixel of the image gets an all-zero row."""
-    height, width = bins.shape
-    out = np.zeros((len(boxes), n_bins))
-    with np.errstate(invalid="ignore"):
-        x0 = np.clip(np.round(boxes[:, 0]), 0, width)
-        y0 = np.clip(np.round(boxes[:, 1]), 0, height)
-        x1 = np.clip(np.round(boxes[:, 0] + boxes[:, 2]), 0, width)
-        y1 = np.clip(np.round(boxes[:, 1] + boxes[:, 3]), 0, height)
-    ok = np.isfinite(boxes).all(1) & (x1 > x0) & (y1 > y0)
-    for i in np.flatnonzero(ok):
-        patch = bins[int(y0[i]):int(y1[i]), int(x0[i]):int(x1[i])].ravel()
-        out[i] = np.bincount(patch, minlength=n_bins) / patch.size
-    return out
-
-
-def bhattacharyya(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Bhattacharyya coefficients (...,) of histograms p (..., B) and q (B,): 1 identical, 0 disjoint."""
-    return np.sqrt(p * q).sum(-1)
+    """Histogram bin of every pixel of an RGB frame (H, W, 3) uint8 -> (H, W) int64, with the filter's
+    bins (`stnet.appearance.ColourBins`)."""
+    return ColourBins(config.hue_bins, config.sat_bins, config.val_bins, config.min_saturation,
+                      config.min_value).of(frame)
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -83,6 +83,11 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="after this many frames in a row without a face, and every this many while it lasts, "
                         "search the whole image for the speaker's template and continue at the best match "
                         f"(a lost speaker re-acquired); 0 = off (default {TrackerConfig.reacquire})")
+    p.add_argument("--colour-margin", type=float, default=TrackerConfig.colour_margin, metavar="RHO",
+                   help="with several speakers: tell them apart by the colour of their clothes (the box under the "
+                        "face): a speaker on clothes that match another's better by this Bhattacharyya margin is "
+                        "lost, and is searched for where its clothes match; 0 = off "
+                        f"(default {TrackerConfig.colour_margin}; docs/tracker.md)")
     p.add_argument("--update-reset", choices=("auto", "on", "off"), default=TrackerConfig.update_reset,
                    help="template update/reset rule: auto = for several speakers only (the paper), on, off")
     p.add_argument("--depth", choices=("ray", "dkmax"), default=TrackerConfig.depth,
@@ -105,7 +110,8 @@ def tracker_config(args: argparse.Namespace, model: STNet | None) -> TrackerConf
     theta1 = base.theta1 if args.theta1 is None else args.theta1
     theta2 = base.theta2 if args.theta2 is None else args.theta2
     return dataclasses.replace(base, theta1=theta1, theta2=theta2, update_reset=args.update_reset, depth=args.depth,
-                               observer=args.observer, patience=args.patience, reacquire=args.reacquire)
+                               observer=args.observer, patience=args.patience, reacquire=args.reacquire,
+                               colour_margin=args.colour_margin)
 
 
 def fusion_config(args: argparse.Namespace) -> FusionConfig:
