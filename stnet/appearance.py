@@ -40,7 +40,6 @@ class ColourBins:
         coloured = (s >= self.min_saturation * 255) & (v >= self.min_value * 255)
         return np.where(coloured, hs, dark)
 
-
     def histogram(self, image: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
         """The normalised histogram (count,) of the RGB `image` (H, W, 3) uint8 inside `box` (x, y, w, h) px,
         binning only the box's pixels (`box_histograms` of `of(image)`, to the last bit); all zeros where
@@ -48,8 +47,8 @@ class ColourBins:
         (x0, y0, x1, y1), = _pixel_ranges(np.array([box], dtype=float), image.shape[1], image.shape[0])
         if x1 <= x0 or y1 <= y0:
             return np.zeros(self.count)
-        patch = self.of(image[y0:y1, x0:x1]).ravel()
-        return np.bincount(patch, minlength=self.count) / patch.size
+        whole = np.array([[0.0, 0.0, x1 - x0, y1 - y0]])
+        return box_histograms(self.of(image[y0:y1, x0:x1]), whole, self.count)[0]
 
 
 def box_histograms(bins: np.ndarray, boxes: np.ndarray, n_bins: int) -> np.ndarray:

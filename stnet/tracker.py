@@ -465,11 +465,13 @@ class StreamingTracker:
         if self.config.colour_margin <= 0 or len(self.speakers) < 2:
             return False
         for speaker, state in self.speakers.items():
-            x, y, w, h = body_box(state.centre, state.side or state.scale)
+            if state.colour is not None:
+                continue
+            x, y, w, h = body_box(state.centre, state.side)
             inside = x >= 0 and y >= 0 and x + w <= self.camera.width and y + h <= self.camera.height
             clear = all(math.dist(state.centre, other.centre) >= COLOUR_CLEAR * state.scale
                         for name, other in self.speakers.items() if name != speaker)
-            if state.colour is None and inside and clear:
+            if inside and clear:
                 state.colour = COLOURS.histogram(image, (x, y, w, h))
         return True
 
@@ -492,7 +494,7 @@ class StreamingTracker:
         mine = self._distinct(speaker)
         if image is None or mine is None:
             return None
-        hist = COLOURS.histogram(image, body_box((float(uv[0]), float(uv[1])), state.side or state.scale))
+        hist = COLOURS.histogram(image, body_box((float(uv[0]), float(uv[1])), state.side))
         if not hist.any():
             return None
         others = [float(bhattacharyya(hist, o.colour)) for name, o in self.speakers.items()

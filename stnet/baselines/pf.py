@@ -90,15 +90,19 @@ class PFConfig:
             real_field(getattr(self, name), f"PFConfig.{name}", 0.0, 1.0)
         real_field(self.jitter, "PFConfig.jitter", 0.0)
 
+    @property
+    def bins(self) -> ColourBins:
+        """The colour histogram's bins."""
+        return ColourBins(self.hue_bins, self.sat_bins, self.val_bins, self.min_saturation, self.min_value)
+
 
 # --- pieces -----------------------------------------------------------------------------------------------
 
 
 def colour_bins(frame: np.ndarray, config: PFConfig) -> np.ndarray:
     """Histogram bin of every pixel of an RGB frame (H, W, 3) uint8 -> (H, W) int64, with the filter's
-    bins (`stnet.appearance.ColourBins`)."""
-    return ColourBins(config.hue_bins, config.sat_bins, config.val_bins, config.min_saturation,
-                      config.min_value).of(frame)
+    bins."""
+    return config.bins.of(frame)
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -137,7 +141,7 @@ class ParticleFilter:
         self.lo, self.hi = (np.asarray(b, dtype=float) for b in source_box)
         self.up = np.array([0.0, 0.0, config.face_above_mouth])
         self.size = np.array([w, h])
-        self.n_bins = config.hue_bins * config.sat_bins + config.val_bins
+        self.n_bins = config.bins.count
         centre = np.array([x + w / 2, y + h / 2])
         self.reference = box_histograms(colour_bins(frame, config), np.array([[x, y, w, h]]), self.n_bins)[0]
         if not self.reference.any():
