@@ -25,6 +25,7 @@ import numpy as np
 
 import stnet.tracker
 from avgeom import AcousticSetup
+from benchmarks.tune_tracker import parse_changes
 from stnet.commands.eval import load_sources, select_views
 from stnet.depth import DepthTrack
 from stnet.evaluate import ground_truth
@@ -64,15 +65,8 @@ def replay(inputs: list[tuple], sequence, cam: str, setup: AcousticSetup, config
 
 
 def parse_variant(text: str, base: KalmanNoise) -> tuple[str, KalmanNoise]:
-    """NAME=FIELD:VALUE,... -> (NAME, `base` with those float fields)."""
-    name, _, body = text.partition("=")
-    fields = {f.name for f in dataclasses.fields(KalmanNoise)}
-    changes = {}
-    for item in filter(None, body.split(",")):
-        key, _, value = item.partition(":")
-        if key not in fields:
-            raise SystemExit(f"--variant {text}: no KalmanNoise field {key!r}; fields: {', '.join(sorted(fields))}")
-        changes[key] = float(value)
+    """NAME=FIELD:VALUE,... -> (NAME, `base` with those fields)."""
+    name, changes = parse_changes(text, KalmanNoise)
     return name, dataclasses.replace(base, **changes)
 
 

@@ -21,6 +21,8 @@ import itertools
 import json
 import math
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -34,23 +36,31 @@ REFERENCE = "csrt-alone"
 """The name of OpenCV's CSRT baseline in the table (a variant may use the observer "csrt")."""
 
 
-def parse_variant(text: str, model: STNet) -> tuple[str, TrackerConfig]:
-    """NAME=FIELD:VALUE,... -> (NAME, `TrackerConfig.for_model(model)` with those fields); values are read
-    as the field's type."""
+def parse_changes(text: str, kind: type) -> tuple[str, dict]:
+    """NAME=FIELD:VALUE,... -> (NAME, {field: value}) for the dataclass `kind`; values are read as the
+    field's default's type (true / false for booleans, A+B+C for tuples of strings)."""
     name, _, body = text.partition("=")
-    fields = {f.name: f for f in dataclasses.fields(TrackerConfig)}
+    fields = {f.name: f for f in dataclasses.fields(kind)}
     changes: dict = {}
     for item in filter(None, body.split(",")):
         key, _, value = item.partition(":")
         if key not in fields:
-            raise SystemExit(f"--variant {text}: no TrackerConfig field {key!r}; fields: {', '.join(fields)}")
-        default = getattr(TrackerConfig(), key)
+            raise SystemExit(f"--variant {text}: no {kind.__name__} field {key!r}; fields: {', '.join(fields)}")
+        default = getattr(kind(), key)
         if isinstance(default, bool):
             if value not in ("true", "false"):
                 raise SystemExit(f"--variant {text}: {key} takes true or false, got {value!r}")
             changes[key] = value == "true"
+        elif isinstance(default, tuple):
+            changes[key] = tuple(filter(None, value.split("+")))
         else:
             changes[key] = type(default)(value) if isinstance(default, (int, float)) else value
+    return name, changes
+
+
+def parse_variant(text: str, model: STNet) -> tuple[str, TrackerConfig]:
+    """NAME=FIELD:VALUE,... -> (NAME, `TrackerConfig.for_model(model)` with those fields)."""
+    name, changes = parse_changes(text, TrackerConfig)
     return name, TrackerConfig.for_model(model, **changes)
 
 
@@ -86,16 +96,27 @@ def main() -> None:
                 row["seconds"] = time.perf_counter() - t0
                 rows.append(row)
                 _report(row)
-    print("\n| variant | SOT MAE px | SOT ACC % | MOT MAE px | MOTA | IDS | s/view |")
-    print("|---|---|---|---|---|---|---|")
+    print_table(rows, {
+        "SOT MAE px": lambda mine, sot, mot: f"{mean_of(sot, 'mae_px'):.2f}",
+        "SOT ACC %": lambda mine, sot, mot: f"{mean_of(sot, 'acc'):.1f}",
+        "MOT MAE px": lambda mine, sot, mot: f"{mean_of(mot, 'mae_px'):.2f}",
+        "MOTA": lambda mine, sot, mot: f"{mean_of(mot, 'mota'):.2f}",
+        "IDS": lambda mine, sot, mot: str(sum(r["ids"] for r in mot)),
+        "s/view": lambda mine, sot, mot: f"{mean_of(mine, 'seconds'):.1f}"}, args.json)
+
+
+def print_table(rows: list[dict], columns: dict[str, Callable[[list, list, list], str]], json_path: str | None,
+                first: str = "variant") -> None:
+    """Print a Markdown table with one line per method of the score `rows`, each column a function of
+    (that method's rows, its SOT rows, its MOT rows); write every row to `json_path` unless None."""
+    print(f"\n| {first} | " + " | ".join(columns) + " |")
+    print("|---" * (len(columns) + 1) + "|")
     for name in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == name]
         sot, mot = [r for r in mine if r["persons"] == 1], [r for r in mine if r["persons"] > 1]
-        print(f"| {name} | {_mean(sot, 'mae_px'):.2f} | {_mean(sot, 'acc'):.1f} | {_mean(mot, 'mae_px'):.2f} | "
-              f"{_mean(mot, 'mota'):.2f} | {sum(r['ids'] for r in mot)} | {_mean(mine, 'seconds'):.1f} |")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1, default=float)
+        print(f"| {name} | " + " | ".join(cell(mine, sot, mot) for cell in columns.values()) + " |")
+    if json_path:
+        Path(json_path).write_text(json.dumps(rows, indent=1, default=float))
 
 
 def fused_rows(model: STNet, sequences: list, cameras: list[str] | None, variants: list[tuple[str, TrackerConfig]],
@@ -126,7 +147,8 @@ def _report(row: dict) -> None:
           f"3D {row['mae_3d_m']:.3f} m, {row['seconds']:.1f} s", flush=True)
 
 
-def _mean(rows: list[dict], key: str) -> float:
+def mean_of(rows: list[dict], key: str) -> float:
+    """The mean of the finite `key` values of `rows` (NaN if none)."""
     values = [r[key] for r in rows if r[key] is not None and math.isfinite(r[key])]
     return float(np.mean(values)) if values else math.nan
 

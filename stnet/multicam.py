@@ -8,17 +8,21 @@ reference camera's frame times (the first camera given), per speaker:
    3D point (`Estimate` x, y, z: the audio's depth along that camera's ray) linearly interpolated
    between its two nearest frames; quality and state of the nearest frame.
 2. **Reliability.** A camera is dropped for the frame when its quality q is below `min_quality`, its
-   state carries a tag of `drop_tags` (clamped at the image edge: out of view; unreadable frame; not
-   `no-face`: with the shipped weights' calibrated θv a walker's frames are mostly `no-face` while their
-   fused estimate holds), or (consensus) its image position is farther than `gate_px` from the projection of the
-   point all kept cameras triangulate (the farthest is dropped and the rest triangulated again while
-   two or more remain).
+   state carries a tag of `drop_tags` (clamped at the image edge: out of view; unreadable frame; `stray`:
+   on another speaker's clothes; not `no-face`: with the shipped weights' calibrated θv a walker's frames
+   are mostly `no-face` while their fused estimate holds), or (consensus) its image position is farther
+   than `gate_px` from the projection of the point all kept cameras triangulate (the farthest is
+   dropped and the rest triangulated again while two or more remain).
 3. **Triangulation of the head.** The cameras track the face-box centre, the centre of the head. Its
    weighted least-squares point: each kept camera's ray constrains the two directions across it with
    the pixel error hypot(`sigma_px`, e(q)) times depth / focal length, e(q) the image error the quality
    score predicts (the QAM label 2 / (exp(0.05 e) + 1) inverted: `predicted_error_px`); the audio
    enters as the median of the kept cameras' 3D points, an isotropic point of error `sigma_audio`
-   (weak: all cameras hear through the same microphones, and it is the mouth, not the head centre).
+   (weak: all cameras hear through the same microphones, and it is the mouth, not the head centre);
+   while one camera alone is kept and the filter runs, of error `sigma_audio_single`: one camera's
+   depth, often its own filter's guess through a speech pause, then barely moves the fused depth along
+   its ray, which the filter's motion carries (on validation scenes the full weight let a lone camera's
+   depth throw the point hundreds of pixels off in the other cameras).
 4. **Smoothing.** The same measurements update a constant-velocity Kalman filter of the head
    (`stnet.kalman`, motion noise `kalman`), kept in the rig's source box; it restarts at the
    triangulated point when two or more cameras agree on one farther than `kalman.restart_m` from it,
@@ -82,6 +86,7 @@ class FusionConfig:
 
     sigma_px: pixel error of a camera's ray at q = 1, px (added in quadrature to the error q predicts;
     `quality_weights=False` uses sigma_px alone). sigma_audio: error of the cameras' audio point, m.
+    sigma_audio_single: the same while one camera alone is kept (and the filter runs), m.
     min_quality: cameras with q below it are dropped. drop_tags: state tags that drop a camera.
     gate_px: a camera whose image position is farther than this from the consensus point's projection
     is dropped. max_gap_s: a camera's estimate is interpolated only between frames at most this far
@@ -97,8 +102,9 @@ class FusionConfig:
     sigma_px: float = 2.0
     quality_weights: bool = True
     sigma_audio: float = 0.3
+    sigma_audio_single: float = 3.0
     min_quality: float = 0.5
-    drop_tags: tuple[str, ...] = ("clamped", "bad-frame")
+    drop_tags: tuple[str, ...] = ("clamped", "bad-frame", "stray")
     gate_px: float = 10.0
     max_gap_s: float = 0.1
     kalman: KalmanNoise = FUSED_KALMAN
@@ -112,7 +118,7 @@ class FusionConfig:
     def __post_init__(self) -> None:
         if self.feedback not in FEEDBACK:
             raise ValueError(f"FusionConfig.feedback: expected one of {', '.join(FEEDBACK)}, got {self.feedback!r}")
-        for name in ("sigma_px", "sigma_audio", "gate_px", "max_gap_s", "walk_speed"):
+        for name in ("sigma_px", "sigma_audio", "sigma_audio_single", "gate_px", "max_gap_s", "walk_speed"):
             real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
         real_field(self.min_quality, "FusionConfig.min_quality", 0.0, 1.0)
         real_field(self.mouth_drop_m, "FusionConfig.mouth_drop_m", -0.5, 0.5)
@@ -329,7 +335,8 @@ class _SpeakerFusion:
         if kept:
             audio = np.median(np.stack([p for *_, p in kept]), axis=0)
             rows = [ray_rows(r, point if point is not None else audio - self.drop) for _, _, r, _ in kept]
-            rows.append((audio - self.drop, np.eye(3), np.eye(3) * config.sigma_audio**2))
+            sigma = config.sigma_audio_single if kf.x is not None and len(kept) == 1 else config.sigma_audio
+            rows.append((audio - self.drop, np.eye(3), np.eye(3) * sigma**2))
             if kf.x is None or (len(kept) >= 2 and point is not None
                                 and np.linalg.norm(point - kf.position) > config.kalman.restart_m):
                 _start(kf, rows)

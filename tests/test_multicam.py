@@ -145,6 +145,40 @@ def test_a_speaker_seen_by_no_camera_is_held(rig):
     assert np.allclose(fused.xyz[12:], fused.xyz[12], atol=1e-9)  # held where it was, not coasting away
 
 
+def _lone_camera(rig, depth_error_m: float) -> tuple[dict, dict]:
+    """The walking talker's tracks where cam2 and cam3 drop out on frames 30-59 (cam2 clamped at the
+    edge, cam3 on another speaker's clothes: `stray`) and cam1, alone, reports a 3D point `depth_error_m`
+    too far along its ray there (its own depth guess through a speech pause)."""
+    n, config = 60, FusionConfig()
+    t = np.arange(n) / FPS
+    cam1 = rig.cameras["cam1"]
+    centre = cam1.center.numpy()
+    tracks = {}
+    for name, camera in rig.cameras.items():
+        state = ["track"] * n
+        xyz = _mouth(t, config)
+        if name == "cam1":
+            away = xyz - centre
+            xyz[30:] += depth_error_m * away[30:] / np.linalg.norm(away[30:], axis=1, keepdims=True)
+        else:
+            state[30:] = ["clamped" if name == "cam2" else "no-face+stray"] * 30
+        tracks[name] = [Track("p", np.arange(n), t, camera.project(_path(t)), xyz, np.full(n, 0.95), state)]
+    return tracks, {c: t for c in rig.cameras}
+
+
+def test_a_camera_left_alone_keeps_the_fused_depth(rig):
+    tracks, times = _lone_camera(rig, depth_error_m=1.0)
+    (fused,) = fuse(tracks, rig, times).tracks
+    assert fused.cameras[:30] == ["cam1+cam2+cam3"] * 30
+    assert fused.cameras[30:] == ["cam1"] * 30 and fused.state[30:] == ["single"] * 30  # stray and clamped: out
+    error = np.linalg.norm(fused.xyz - _mouth(fused.times, FusionConfig()), axis=1)
+    print("fused error with cam1 alone, m: max", error[30:].max())
+    assert error[30:].max() < 0.15
+    # weighed as when several cameras agree, that one camera's depth pulls the point along its ray
+    (pulled,) = fuse(tracks, rig, times, FusionConfig(sigma_audio_single=0.3)).tracks
+    assert np.linalg.norm(pulled.xyz - _mouth(pulled.times, FusionConfig()), axis=1)[50:].min() > 0.4
+
+
 def test_files_are_strict_and_complete(tmp_path, scene):
     _, _, result = scene
     path = write_fused_csv(result, tmp_path / "tracks3d.csv")
@@ -166,6 +200,8 @@ def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
         fuse({"cam9": tracks["cam1"]}, rig, {"cam9": times["cam1"]})
     with pytest.raises(ValueError, match=r"FusionConfig\.gate_px"):
         FusionConfig(gate_px=0.0)
+    with pytest.raises(ValueError, match=r"FusionConfig\.sigma_audio_single"):
+        FusionConfig(sigma_audio_single=-1.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.feedback: expected one of off, on, single, got True"):
         FusionConfig(feedback=True)  # type: ignore[arg-type]
 
