@@ -2,8 +2,9 @@
 
 The fusion (`stnet.multicam.fuse`) takes the trackers' per-camera tracks and nothing else, so each
 sequence's cameras are tracked once with the default tracker (`track_sequence`, one camera at a time)
-and the tracks are kept in `--cache` (one pickle file per sequence: read only files this command
-wrote); every variant then re-fuses them in seconds. Without feedback, `track_cameras` gives exactly
+and the tracks are kept in `--cache` (one pickle file per sequence name, made with the shipped weights
+and default tracker: empty the folder when either changes, and read only files this command wrote);
+every variant then re-fuses them in seconds. Without feedback, `track_cameras` gives exactly
 these fused tracks (tested); feedback changes the trackers themselves and is compared with
 `benchmarks.tune_tracker --fuse`. Each variant is a `FusionConfig` override written
 NAME=FIELD:VALUE[,FIELD:VALUE...] (tuples as A+B+C). Tune on training-split and validation scenes only,
@@ -38,7 +39,10 @@ def main() -> None:
     variants = [("default", FusionConfig())]
     for text in args.variant:
         name, changes = parse_changes(text, FusionConfig)
-        variants.append((name, FusionConfig(**changes)))
+        try:
+            variants.append((name, FusionConfig(**changes)))
+        except ValueError as error:
+            raise SystemExit(f"--variant {text}: {error}") from None
     model = None
     z_offset = TrackerConfig().z_offset_m  # the trackers' default, as in the cached tracks
     args.cache.mkdir(parents=True, exist_ok=True)
