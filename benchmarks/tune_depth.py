@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import pickle
 from pathlib import Path
 from unittest import mock
 
@@ -25,6 +24,7 @@ import numpy as np
 
 import stnet.tracker
 from avgeom import AcousticSetup
+from benchmarks._cache import cached
 from benchmarks.tune_tracker import parse_changes
 from stnet.commands.eval import load_sources, select_views
 from stnet.depth import DepthTrack
@@ -81,18 +81,12 @@ def main() -> None:
     model = load_model(None)
     config = TrackerConfig.for_model(model)
     variants = [("default", config.kalman)] + [parse_variant(v, config.kalman) for v in args.variant]
-    args.cache.mkdir(parents=True, exist_ok=True)
     cameras = args.cameras.split(",") if args.cameras else None
     rows = []
     print("| view | " + " | ".join(name for name, _ in variants) + " |")
     print("|---|" + "---|" * len(variants))
     for seq, cam in select_views(load_sources(args.sources), cameras, False):
-        path = args.cache / f"{seq.name}-{cam}.pkl"
-        if path.is_file():
-            inputs = pickle.loads(path.read_bytes())
-        else:
-            inputs = record(model, seq, cam, config)
-            path.write_bytes(pickle.dumps(inputs))
+        inputs = cached(args.cache / f"{seq.name}-{cam}.pkl", record, model, seq, cam, config)
         truth, times, setup = ground_truth(seq, cam), seq.frame_times(cam), AcousticSetup.from_rig(seq.rig)
         errors = []
         for _, noise in variants:

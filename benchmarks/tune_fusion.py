@@ -17,15 +17,17 @@ table of the averages; --json writes every row.
 from __future__ import annotations
 
 import argparse
-import pickle
 from pathlib import Path
 
+from benchmarks._cache import cached
 from benchmarks.tune_tracker import mean_of, parse_changes, print_table
 from stnet.commands.eval import load_sources
+from stnet.data import Sequence
 from stnet.evaluate import ground_truth, score
-from stnet.model import load_model
+from stnet.model import STNet, load_model
 from stnet.multicam import FusionConfig, fuse
 from stnet.tracker import TrackerConfig, track_sequence
+from stnet.tracks import Track
 
 
 def main() -> None:
@@ -43,21 +45,13 @@ def main() -> None:
             variants.append((name, FusionConfig(**changes)))
         except ValueError as error:
             raise SystemExit(f"--variant {text}: {error}") from None
-    model = None
-    z_offset = TrackerConfig().z_offset_m  # the trackers' default, as in the cached tracks
-    args.cache.mkdir(parents=True, exist_ok=True)
+    model = load_model()
+    config = TrackerConfig.for_model(model)
     rows = []
     for seq in load_sources(args.sources):
-        path = args.cache / f"{seq.name}.pkl"
-        if path.exists():
-            tracks = pickle.loads(path.read_bytes())
-        else:
-            model = model or load_model()
-            config = TrackerConfig.for_model(model)
-            tracks = {c: track_sequence(model, seq, c, config=config, progress=False) for c in seq.cameras}
-            path.write_bytes(pickle.dumps(tracks))
+        tracks = cached(args.cache / f"{seq.name}.pkl", track_cameras_alone, model, seq, config)
         times = {c: seq.frame_times(c) for c in tracks}
-        fused = {name: fuse(tracks, seq.rig, times, cfg, z_offset_m=z_offset) for name, cfg in variants}
+        fused = {name: fuse(tracks, seq.rig, times, cfg, z_offset_m=config.z_offset_m) for name, cfg in variants}
         for cam in tracks:
             truth = ground_truth(seq, cam)
             view = [score(seq, cam, tracks[cam], "own", truth)]
@@ -72,6 +66,11 @@ def main() -> None:
         "MOT MAE px": lambda mine, sot, mot: f"{mean_of(mot, 'mae_px'):.2f}",
         "MOTA": lambda mine, sot, mot: f"{mean_of(mot, 'mota'):.2f}",
         "MOT 3D m": lambda mine, sot, mot: f"{mean_of(mot, 'mae_3d_m'):.3f}"}, args.json, first="tracks")
+
+def track_cameras_alone(model: STNet, seq: Sequence, config: TrackerConfig) -> dict[str, list[Track]]:
+    """Every camera of `seq` tracked on its own: {camera: [Track]}."""
+    return {c: track_sequence(model, seq, c, config=config, progress=False) for c in seq.cameras}
+
 
 if __name__ == "__main__":
     main()

@@ -22,10 +22,10 @@ import json
 import math
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
+from stnet.atomic import write_text
 from stnet.commands.eval import load_sources, select_views
 from stnet.evaluate import ground_truth, run_method, score
 from stnet.model import STNet, load_model
@@ -116,7 +116,7 @@ def print_table(rows: list[dict], columns: dict[str, Callable[[list, list, list]
         sot, mot = [r for r in mine if r["persons"] == 1], [r for r in mine if r["persons"] > 1]
         print(f"| {name} | " + " | ".join(cell(mine, sot, mot) for cell in columns.values()) + " |")
     if json_path:
-        Path(json_path).write_text(json.dumps(rows, indent=1, default=float))
+        write_text(json_path, json.dumps(rows, indent=1, default=float))
 
 
 def fused_rows(model: STNet, sequences: list, cameras: list[str] | None, variants: list[tuple[str, TrackerConfig]],
