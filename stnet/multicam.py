@@ -10,7 +10,9 @@ reference camera's frame times (the first camera given), per speaker:
 2. **Reliability.** A camera is dropped for the frame when its quality q is below `min_quality`, its
    state carries a tag of `drop_tags` (clamped at the image edge: out of view; unreadable frame; `stray`:
    on another speaker's clothes; not `no-face`: with the shipped weights' calibrated θv a walker's frames
-   are mostly `no-face` while their fused estimate holds), or (consensus) its image position is farther
+   are mostly `no-face` while their fused estimate holds), its image position stands on another speaker
+   (far from the projection of this speaker's predicted head, near another's: `rival_px`; every
+   speaker's filter is predicted to the frame time first), or (consensus) its image position is farther
    than `gate_px` from the projection of the point all kept cameras triangulate (the farthest is
    dropped and the rest triangulated again while two or more remain).
 3. **Triangulation of the head.** The cameras track the face-box centre, the centre of the head. Its
@@ -97,7 +99,11 @@ class FusionConfig:
     tracker on the fused point where two or more other cameras fix it and the camera's own estimate lies
     more than gate_px from its projection (inside the image); "single" (the default): the same, only on
     frames where one speaker is tracked (on validation scenes recentring helps a lone walker, while with
-    the CSRT observer that several speakers use it cost 6 MOTA points: docs/tracker.md); "off": never."""
+    the CSRT observer that several speakers use it cost 6 MOTA points: docs/tracker.md); "off": never.
+    rival_px: with several speakers, a camera whose estimate lies more than gate_px from the projection of
+    the speaker's predicted head, and nearer than that and within rival_px of another speaker's, is
+    dropped: its tracker has taken the other person (20 px, stop 30, chosen on validation scenes:
+    docs/tracker.md); 0 = off."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -114,12 +120,14 @@ class FusionConfig:
     walk_weight: float = 10.0
     walk_speed: float = 0.3
     feedback: Feedback = "single"
+    rival_px: float = 20.0
 
     def __post_init__(self) -> None:
         if self.feedback not in FEEDBACK:
             raise ValueError(f"FusionConfig.feedback: expected one of {', '.join(FEEDBACK)}, got {self.feedback!r}")
         for name in ("sigma_px", "sigma_audio", "sigma_audio_single", "gate_px", "max_gap_s", "walk_speed"):
             real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
+        real_field(self.rival_px, "FusionConfig.rival_px", 0.0)
         real_field(self.min_quality, "FusionConfig.min_quality", 0.0, 1.0)
         real_field(self.mouth_drop_m, "FusionConfig.mouth_drop_m", -0.5, 0.5)
         real_field(self.mouth_forward_m, "FusionConfig.mouth_forward_m", 0.0, 0.5)
@@ -278,14 +286,23 @@ def fuse(tracks: Mapping[str, Sequence[Track]], rig: Rig, frame_times: Mapping[s
     reference = next(iter(tracks))
     shift = np.array([0.0, 0.0, z_offset_m])
     times = np.asarray(frame_times[reference], dtype=float)
-    fused, heads = [], []
+    views: dict[str, list[_Camera]] = {}
     for speaker in dict.fromkeys(t.speaker for ts in tracks.values() for t in ts):
-        views = [_Camera.of(name, rig.cameras[name], t, shift) for name, ts in tracks.items() for t in ts
-                 if t.speaker == speaker and len(t.frames)]
-        if not views:
-            continue
-        keep = np.flatnonzero(times >= min(float(v.times[0]) for v in views) - 1e-9)
-        track, head = _fuse_speaker(speaker, views, keep, times[keep], rig, config)
+        mine = [_Camera.of(name, rig.cameras[name], t, shift) for name, ts in tracks.items() for t in ts
+                if t.speaker == speaker and len(t.frames)]
+        if mine:
+            views[speaker] = mine
+    starts = {s: min(float(v.times[0]) for v in vs) for s, vs in views.items()}
+    fusers = {s: _SpeakerFusion(rig, config) for s in views}
+    steps: dict[str, list[tuple[int, float, _Step]]] = {s: [] for s in views}
+    for k, t in enumerate(times):
+        active = [s for s in views if float(t) >= starts[s] - 1e-9]
+        for speaker, step in _fuse_frame(fusers, float(t), {s: views[s] for s in active}).items():
+            steps[speaker].append((k, float(t), step))
+    fused, heads = [], []
+    for speaker, kept in steps.items():  # a speaker who starts after the last reference frame: no rows
+        track, head = _fused_track(speaker, np.array([k for k, _, _ in kept], dtype=int),
+                                   np.array([t for _, t, _ in kept], dtype=float), [step for _, _, step in kept])
         track.xyz = track.xyz + shift
         fused.append(track)
         heads.append(head)
@@ -315,12 +332,18 @@ class _SpeakerFusion:
         self.facing = np.zeros(2)
         self.last: float | None = None
 
-    def step(self, t: float, views: Sequence[_Camera]) -> _Step:
-        """Fuse the `views`' estimates at `t` s."""
-        config, kf = self.config, self.kf
+    def predict(self, t: float) -> np.ndarray | None:
+        """Move the filter to `t` s; the predicted face-box centre (3,) m, None before the filter starts."""
         if self.last is not None:
-            kf.predict(max(0.0, t - self.last))
+            self.kf.predict(max(0.0, t - self.last))
         self.last = t
+        return None if self.kf.x is None else self.kf.position
+
+    def update(self, views: Sequence[_Camera], rivals: Sequence[np.ndarray] = ()) -> _Step:
+        """Fuse the `views`' estimates at the time of the last `predict`; `rivals`: the other speakers'
+        predicted face-box centres (3,) m (`FusionConfig.rival_px`)."""
+        config, kf, t = self.config, self.kf, self.last
+        assert t is not None, "predict first"
         candidates = []
         for v in views:
             obs = v.at(t, config.max_gap_s)
@@ -328,6 +351,8 @@ class _SpeakerFusion:
                 continue
             uv, direction, point, q, state = obs
             if q < config.min_quality or set(state.split("+")) & set(config.drop_tags):
+                continue
+            if self._on_rival(v.camera, uv, rivals):
                 continue
             candidates.append((v, uv, _ray(v, direction, q, config), point))
         kept, point = _consensus(candidates, self.drop, config)
@@ -356,13 +381,26 @@ class _SpeakerFusion:
         return _Step(head, head + self.drop + np.array([*(config.mouth_forward_m * self.facing), 0.0]), used, state,
                      residual)
 
+    def _on_rival(self, camera: Camera, uv: np.ndarray, rivals: Sequence[np.ndarray]) -> bool:
+        """Whether the camera's estimate uv (2,) px stands on another speaker (`FusionConfig.rival_px`): more
+        than gate_px from the projection of this speaker's predicted head, and nearer than that and within
+        rival_px of one of `rivals`'."""
+        reach = self.config.rival_px
+        if reach <= 0 or not rivals or self.kf.x is None:
+            return False
+        own = _pixel_distance(camera, self.kf.position, uv)
+        if own <= self.config.gate_px:
+            return False
+        return any((d := _pixel_distance(camera, r, uv)) < own and d <= reach for r in rivals)
 
-def _fuse_speaker(speaker: str, views: list[_Camera], frames: np.ndarray, times: np.ndarray, rig: Rig,
-                  config: FusionConfig) -> tuple[FusedTrack, np.ndarray]:
-    """The fused track of one speaker over the reference frames `frames` at `times` (module docstring),
-    and the filtered face-box centre (F, 3) m."""
-    fusion = _SpeakerFusion(rig, config)
-    return _fused_track(speaker, frames, times, [fusion.step(t, views) for t in times])
+
+def _fuse_frame(fusers: Mapping[str, _SpeakerFusion], t: float,
+                views: Mapping[str, Sequence[_Camera]]) -> dict[str, _Step]:
+    """One reference frame at `t` s: every speaker of `views` {speaker: its cameras' views} predicted to
+    `t`, then fused, each against the others' predicted heads."""
+    heads = {s: fusers[s].predict(t) for s in views}
+    return {s: fusers[s].update(vs, [h for r, h in heads.items() if r != s and h is not None])
+            for s, vs in views.items()}
 
 
 def _fused_track(speaker: str, frames: np.ndarray, times: np.ndarray,
@@ -500,9 +538,10 @@ def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | No
             stream.advance_to(float(t))
         speakers = dict.fromkeys(s for stream in streams for s in stream.started(float(t)))
         feedback = fusion.feedback == "on" or (fusion.feedback == "single" and len(speakers) == 1)
+        views = {s: [v for stream in streams if (v := stream.view(s)) is not None] for s in speakers}
         for speaker in speakers:
-            views = [v for stream in streams if (v := stream.view(speaker)) is not None]
-            step = fusers.setdefault(speaker, _SpeakerFusion(rig, fusion)).step(float(t), views)
+            fusers.setdefault(speaker, _SpeakerFusion(rig, fusion))
+        for speaker, step in _fuse_frame(fusers, float(t), views).items():
             steps.setdefault(speaker, []).append((k, float(t), step))
             if feedback and step.state == "fused":
                 for stream in streams:

@@ -179,6 +179,52 @@ def test_a_camera_left_alone_keeps_the_fused_depth(rig):
     assert np.linalg.norm(pulled.xyz - _mouth(pulled.times, FusionConfig()), axis=1)[50:].min() > 0.4
 
 
+def _swapped(rig) -> tuple[dict, dict]:
+    """Two talkers (person1 on the walking path, person2 on a parallel one 1 m towards -x) seen by the
+    three cameras; from frame 30 on the trackers of cam1 and cam3 have swapped them (each one's person1
+    track is on person2 and back), while cam2 keeps them apart."""
+    n, config = 60, FusionConfig()
+    t = np.arange(n) / FPS
+    other = np.array([-1.0, 0.0, 0.0])
+    tracks = {}
+    for name, camera in rig.cameras.items():
+        uv1, uv2 = camera.project(_path(t)), camera.project(_path(t) + other)
+        if name in ("cam1", "cam3"):
+            uv1[30:], uv2[30:] = uv2[30:].copy(), uv1[30:].copy()
+        tracks[name] = [Track("person1", np.arange(n), t, uv1, _mouth(t, config), np.full(n, 0.95), ["track"] * n),
+                        Track("person2", np.arange(n), t, uv2, _mouth(t, config) + other, np.full(n, 0.95),
+                              ["track"] * n)]
+    return tracks, {c: t for c in rig.cameras}
+
+
+def test_cameras_on_another_speaker_are_dropped(rig):
+    """Two cameras that swapped the speakers agree with each other, and outvote the third in the
+    consensus; the rival gate drops them, since each stands on the other speaker's predicted head."""
+    tracks, times = _swapped(rig)
+    one, two = fuse(tracks, rig, times).tracks  # the default rival_px, 20 px
+    assert one.cameras[30:] == ["cam2"] * 30 and two.cameras[30:] == ["cam2"] * 30
+    for track, shift in ((one, 0.0), (two, -1.0)):
+        error = np.linalg.norm(track.xyz - _mouth(track.times, FusionConfig()) - [shift, 0.0, 0.0], axis=1)
+        print(track.speaker, "with the rival gate, m: max", error[30:].max())
+        assert error[30:].max() < 0.15
+    plain, _ = fuse(tracks, rig, times, FusionConfig(rival_px=0.0)).tracks
+    loose = np.linalg.norm(plain.xyz - _mouth(plain.times, FusionConfig()), axis=1)
+    print("person1 without, m: max", loose[30:].max(), plain.cameras[30:35])
+    assert loose[30:].max() > 0.5  # the swapped pair carries person1 onto person2
+
+
+def test_a_speaker_who_starts_after_the_reference_frames_has_an_empty_track(rig):
+    n = 10
+    t = np.arange(n) / FPS
+    path = _path(t)
+    tracks = {name: [Track(s, np.arange(n), t + start, camera.project(path), _mouth(t, FusionConfig()),
+                           np.full(n, 0.9), ["track"] * n) for s, start in (("early", 0.0), ("late", 5.0))]
+              for name, camera in rig.cameras.items()}
+    result = fuse(tracks, rig, {c: t for c in rig.cameras})
+    assert [(f.speaker, len(f.frames)) for f in result.tracks] == [("early", n), ("late", 0)]
+    assert [len(tr.frames) for tr in result.per_camera["cam2"]] == [n, 0]
+
+
 def test_files_are_strict_and_complete(tmp_path, scene):
     _, _, result = scene
     path = write_fused_csv(result, tmp_path / "tracks3d.csv")
@@ -202,6 +248,8 @@ def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
         FusionConfig(gate_px=0.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.sigma_audio_single"):
         FusionConfig(sigma_audio_single=-1.0)
+    with pytest.raises(ValueError, match=r"FusionConfig\.rival_px"):
+        FusionConfig(rival_px=-1.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.feedback: expected one of off, on, single, got True"):
         FusionConfig(feedback=True)  # type: ignore[arg-type]
 
