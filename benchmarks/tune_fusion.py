@@ -20,7 +20,7 @@ import argparse
 from pathlib import Path
 
 from benchmarks._cache import cached
-from benchmarks.tune_tracker import mean_of, parse_changes, print_table
+from benchmarks.tune_tracker import mean_column, parse_changes, print_table
 from stnet.commands.eval import load_sources
 from stnet.data import Sequence
 from stnet.evaluate import ground_truth, score
@@ -61,11 +61,10 @@ def main() -> None:
             print(f"{seq.name} {cam} {key}: " + ", ".join(f"{r['method']} {r[key]:.2f}" for r in view), flush=True)
     print_table(rows, {
         "views": lambda mine, sot, mot: str(len(mine)),
-        "SOT MAE px": lambda mine, sot, mot: f"{mean_of(sot, 'mae_px'):.2f}",
-        "SOT 3D m": lambda mine, sot, mot: f"{mean_of(sot, 'mae_3d_m'):.3f}",
-        "MOT MAE px": lambda mine, sot, mot: f"{mean_of(mot, 'mae_px'):.2f}",
-        "MOTA": lambda mine, sot, mot: f"{mean_of(mot, 'mota'):.2f}",
-        "MOT 3D m": lambda mine, sot, mot: f"{mean_of(mot, 'mae_3d_m'):.3f}"}, args.json, first="tracks")
+        "SOT MAE px": mean_column("sot", "mae_px", 2), "SOT 3D m": mean_column("sot", "mae_3d_m", 3),
+        "MOT MAE px": mean_column("mot", "mae_px", 2), "MOTA": mean_column("mot", "mota", 2),
+        "MOT 3D m": mean_column("mot", "mae_3d_m", 3)}, args.json, first="tracks")
+
 
 def track_cameras_alone(model: STNet, seq: Sequence, config: TrackerConfig) -> dict[str, list[Track]]:
     """Every camera of `seq` tracked on its own: {camera: [Track]}."""

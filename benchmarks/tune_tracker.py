@@ -97,12 +97,17 @@ def main() -> None:
                 rows.append(row)
                 _report(row)
     print_table(rows, {
-        "SOT MAE px": lambda mine, sot, mot: f"{mean_of(sot, 'mae_px'):.2f}",
-        "SOT ACC %": lambda mine, sot, mot: f"{mean_of(sot, 'acc'):.1f}",
-        "MOT MAE px": lambda mine, sot, mot: f"{mean_of(mot, 'mae_px'):.2f}",
-        "MOTA": lambda mine, sot, mot: f"{mean_of(mot, 'mota'):.2f}",
+        "SOT MAE px": mean_column("sot", "mae_px", 2), "SOT ACC %": mean_column("sot", "acc", 1),
+        "MOT MAE px": mean_column("mot", "mae_px", 2), "MOTA": mean_column("mot", "mota", 2),
         "IDS": lambda mine, sot, mot: str(sum(r["ids"] for r in mot)),
-        "s/view": lambda mine, sot, mot: f"{mean_of(mine, 'seconds'):.1f}"}, args.json)
+        "s/view": mean_column("all", "seconds", 1)}, args.json)
+
+
+def mean_column(part: str, key: str, digits: int) -> Callable[[list, list, list], str]:
+    """A `print_table` column: the mean of `key` over a method's rows of `part` ("all", "sot" or "mot"),
+    with `digits` decimals."""
+    index = ("all", "sot", "mot").index(part)
+    return lambda *parts: f"{mean_of(parts[index], key):.{digits}f}"
 
 
 def print_table(rows: list[dict], columns: dict[str, Callable[[list, list, list], str]], json_path: str | None,

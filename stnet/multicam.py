@@ -299,16 +299,7 @@ def fuse(tracks: Mapping[str, Sequence[Track]], rig: Rig, frame_times: Mapping[s
         active = [s for s in views if float(t) >= starts[s] - 1e-9]
         for speaker, step in _fuse_frame(fusers, float(t), {s: views[s] for s in active}).items():
             steps[speaker].append((k, float(t), step))
-    fused, heads = [], []
-    for speaker, kept in steps.items():  # a speaker who starts after the last reference frame: no rows
-        track, head = _fused_track(speaker, np.array([k for k, _, _ in kept], dtype=int),
-                                   np.array([t for _, t, _ in kept], dtype=float), [step for _, _, step in kept])
-        track.xyz = track.xyz + shift
-        fused.append(track)
-        heads.append(head)
-    per_camera = {name: [project(t, h, rig.cameras[name], frame_times[name], name, tracks[name])
-                         for t, h in zip(fused, heads)] for name in tracks}
-    return FusedTracks(fused, reference, per_camera)
+    return _fused_result(steps, shift, rig, frame_times, tracks, reference)
 
 
 class _Step(NamedTuple):
@@ -403,17 +394,27 @@ def _fuse_frame(fusers: Mapping[str, _SpeakerFusion], t: float,
             for s, vs in views.items()}
 
 
-def _fused_track(speaker: str, frames: np.ndarray, times: np.ndarray,
-                 steps: list[_Step]) -> tuple[FusedTrack, np.ndarray]:
-    """The `FusedTrack` of a speaker's steps at reference `frames` and `times`, and its heads (F, 3) m."""
-    n = len(steps)
-    xyz, head = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    for k, step in enumerate(steps):
-        if step.head is not None:
-            head[k], xyz[k] = step.head, step.xyz
-    residual = np.array([step.residual_px for step in steps], dtype=float)
-    return FusedTrack(speaker, np.asarray(frames, dtype=int), np.asarray(times, dtype=float), xyz,
-                      ["+".join(step.cameras) for step in steps], [step.state for step in steps], residual), head
+def _fused_result(steps: Mapping[str, Sequence[tuple[int, float, _Step]]], shift: np.ndarray, rig: Rig,
+                  frame_times: Mapping[str, np.ndarray], tracks: Mapping[str, Sequence[Track]],
+                  reference: str) -> FusedTracks:
+    """The `FusedTracks` of each speaker's steps {speaker: [(reference frame, time s, step)]} (in that
+    order; a speaker with none gets an empty track): the mouth shifted by `shift` (3,) m (the trackers'
+    z offset), the head projected into every camera of `tracks` at its `frame_times`."""
+    fused, heads = [], []
+    for speaker, rows in steps.items():
+        n = len(rows)
+        xyz, head = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        for k, (_, _, step) in enumerate(rows):
+            if step.head is not None:
+                head[k], xyz[k] = step.head, step.xyz + shift
+        fused.append(FusedTrack(speaker, np.array([f for f, _, _ in rows], dtype=int),
+                                np.array([t for _, t, _ in rows], dtype=float), xyz,
+                                ["+".join(step.cameras) for _, _, step in rows], [step.state for _, _, step in rows],
+                                np.array([step.residual_px for _, _, step in rows], dtype=float)))
+        heads.append(head)
+    per_camera = {name: [project(t, h, rig.cameras[name], frame_times[name], name, tracks[name])
+                         for t, h in zip(fused, heads)] for name in tracks}
+    return FusedTracks(fused, reference, per_camera)
 
 
 def _facing(facing: np.ndarray, kf: ConstantVelocityKalman, audio: np.ndarray, config: FusionConfig) -> np.ndarray:
@@ -549,16 +550,9 @@ def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | No
                         stream.recentre(speaker, step.head, fusion.gate_px)
     single = {stream.name: tracks_of(stream.rows) for stream in streams}
     order = dict.fromkeys(tr.speaker for ts in single.values() for tr in ts)
-    fused, heads = [], []
-    for speaker in (s for s in order if s in steps):
-        frames, times, kept = zip(*steps[speaker])
-        track, head = _fused_track(speaker, np.array(frames), np.array(times), list(kept))
-        track.xyz = track.xyz + shift
-        fused.append(track)
-        heads.append(head)
-    per_camera = {c: [project(tr, h, rig.cameras[c], sequence.frame_times(c), c, single[c])
-                      for tr, h in zip(fused, heads)] for c in names}
-    return MultiCameraResult(FusedTracks(fused, names[0], per_camera), single)
+    fused = _fused_result({s: steps[s] for s in order if s in steps}, shift, rig,
+                          {c: sequence.frame_times(c) for c in names}, single, names[0])
+    return MultiCameraResult(fused, single)
 
 
 class _Stream:
