@@ -13,8 +13,10 @@ reference camera's frame times (the first camera given), per speaker:
    are mostly `no-face` while their fused estimate holds), its image position stands on another speaker
    (far from the projection of this speaker's predicted head, near another's: `rival_px`; every
    speaker's filter is predicted to the frame time first), or (consensus) its image position is farther
-   than `gate_px` from the projection of the point all kept cameras triangulate (the farthest is
-   dropped and the rest triangulated again while two or more remain).
+   than `gate_px` from the projection of the point all kept cameras triangulate. While they disagree
+   and two or more remain, one camera is dropped and the rest triangulated again: the farthest from
+   the point ("farthest"), or the one without which the others agree best ("leave-one-out"; by
+   default only while one speaker is tracked, `consensus`).
 3. **Triangulation of the head.** The cameras track the face-box centre, the centre of the head. Its
    weighted least-squares point: each kept camera's ray constrains the two directions across it with
    the pixel error hypot(`sigma_px`, e(q)) times depth / focal length, e(q) the image error the quality
@@ -80,6 +82,10 @@ measurement errors are `FusionConfig`'s); tuned on the training split (docs/trac
 Feedback = Literal["off", "on", "single"]
 FEEDBACK: tuple[str, ...] = get_args(Feedback)
 """The values of `FusionConfig.feedback`: never, always, or only while one speaker is tracked."""
+Consensus = Literal["farthest", "leave-one-out", "single"]
+CONSENSUS: tuple[str, ...] = get_args(Consensus)
+"""The values of `FusionConfig.consensus`: which disagreeing camera is dropped (module docstring, step 2):
+the farthest, the one without which the others agree best, or that only while one speaker is tracked."""
 
 
 @dataclass(frozen=True)
@@ -103,7 +109,12 @@ class FusionConfig:
     rival_px: with several speakers, a camera whose estimate lies more than gate_px from the projection of
     the speaker's predicted head, and nearer than that and within rival_px of another speaker's, is
     dropped: its tracker has taken the other person (20 px, stop 30, chosen on validation scenes:
-    docs/tracker.md); 0 = off."""
+    docs/tracker.md); 0 = off. consensus (`CONSENSUS`): while the kept cameras disagree, "farthest"
+    drops the camera farthest from their triangulated point, "leave-one-out" the camera without which
+    the others' point has the smallest largest residual; "single" (the default): leave-one-out while
+    one speaker is tracked, else farthest (stop 31: with one speaker, the others' agreement tells the
+    camera on the background; with several, two cameras on the same wrong person agree too:
+    docs/tracker.md)."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -121,10 +132,13 @@ class FusionConfig:
     walk_speed: float = 0.3
     feedback: Feedback = "single"
     rival_px: float = 20.0
+    consensus: Consensus = "single"
 
     def __post_init__(self) -> None:
         if self.feedback not in FEEDBACK:
             raise ValueError(f"FusionConfig.feedback: expected one of {', '.join(FEEDBACK)}, got {self.feedback!r}")
+        if self.consensus not in CONSENSUS:
+            raise ValueError(f"FusionConfig.consensus: expected one of {', '.join(CONSENSUS)}, got {self.consensus!r}")
         for name in ("sigma_px", "sigma_audio", "sigma_audio_single", "gate_px", "max_gap_s", "walk_speed"):
             real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
         real_field(self.rival_px, "FusionConfig.rival_px", 0.0)
@@ -330,9 +344,10 @@ class _SpeakerFusion:
         self.last = t
         return None if self.kf.x is None else self.kf.position
 
-    def update(self, views: Sequence[_Camera], rivals: Sequence[np.ndarray] = ()) -> _Step:
+    def update(self, views: Sequence[_Camera], rivals: Sequence[np.ndarray] = (), alone: bool = True) -> _Step:
         """Fuse the `views`' estimates at the time of the last `predict`; `rivals`: the other speakers'
-        predicted face-box centres (3,) m (`FusionConfig.rival_px`)."""
+        predicted face-box centres (3,) m (`FusionConfig.rival_px`); `alone`: whether this speaker is
+        the only one tracked on the frame (`FusionConfig.consensus` "single")."""
         config, kf, t = self.config, self.kf, self.last
         assert t is not None, "predict first"
         candidates = []
@@ -346,7 +361,8 @@ class _SpeakerFusion:
             if self._on_rival(v.camera, uv, rivals):
                 continue
             candidates.append((v, uv, _ray(v, direction, q, config), point))
-        kept, point = _consensus(candidates, self.drop, config)
+        leave_one_out = config.consensus == "leave-one-out" or (config.consensus == "single" and alone)
+        kept, point = _consensus(candidates, self.drop, config, leave_one_out)
         used, state, residual = [], "coast", math.nan
         if kept:
             audio = np.median(np.stack([p for *_, p in kept]), axis=0)
@@ -390,7 +406,7 @@ def _fuse_frame(fusers: Mapping[str, _SpeakerFusion], t: float,
     """One reference frame at `t` s: every speaker of `views` {speaker: its cameras' views} predicted to
     `t`, then fused, each against the others' predicted heads."""
     heads = {s: fusers[s].predict(t) for s in views}
-    return {s: fusers[s].update(vs, [h for r, h in heads.items() if r != s and h is not None])
+    return {s: fusers[s].update(vs, [h for r, h in heads.items() if r != s and h is not None], len(views) == 1)
             for s, vs in views.items()}
 
 
@@ -432,25 +448,46 @@ def _facing(facing: np.ndarray, kf: ConstantVelocityKalman, audio: np.ndarray, c
     return (1 - config.facing_rate) * facing + config.facing_rate * cue
 
 
-def _consensus(candidates: list, drop: np.ndarray, config: FusionConfig) -> tuple[list, np.ndarray | None]:
+def _consensus(candidates: list, drop: np.ndarray, config: FusionConfig,
+               leave_one_out: bool) -> tuple[list, np.ndarray | None]:
     """The candidates (camera, uv, ray, 3D point) that agree, and their triangulated face point: while
-    two or more remain, the one whose image position is farthest from the point's projection is
-    dropped if that distance exceeds `gate_px`."""
+    two or more remain and one's image position is farther than `gate_px` from the point's projection,
+    a camera is dropped: the farthest, or with `leave_one_out` (and three or more left) the one without
+    which the others' point has the smallest largest residual."""
     kept = list(candidates)
     while kept:
-        audio = np.median(np.stack([p for *_, p in kept]), axis=0) - drop
-        solved = triangulate([r for _, _, r, _ in kept], audio, config.sigma_audio)
-        if solved is None:
+        point = _triangulated(kept, drop, config)
+        if point is None:
             return kept, None
-        point = solved[0]
         if len(kept) < 2:
             return kept, point
-        distances = [_pixel_distance(v.camera, point, uv) for v, uv, _, _ in kept]
-        worst = int(np.argmax(distances))
-        if distances[worst] <= config.gate_px:
+        worst, residual = _worst(kept, point)
+        if residual <= config.gate_px:
             return kept, point
+        if leave_one_out and len(kept) >= 3:
+            rests = [kept[:i] + kept[i + 1:] for i in range(len(kept))]
+            points = [_triangulated(rest, drop, config) for rest in rests]
+            spreads = [_worst(rest, p)[1] if p is not None else math.inf for rest, p in zip(rests, points)]
+            if math.isfinite(min(spreads)):
+                worst = int(np.argmin(spreads))
         kept.pop(worst)
     return kept, None
+
+
+def _triangulated(kept: list, drop: np.ndarray, config: FusionConfig) -> np.ndarray | None:
+    """The face point (3,) m the candidates' rays and their median audio point triangulate (None where
+    they fix no point)."""
+    audio = np.median(np.stack([p for *_, p in kept]), axis=0) - drop
+    solved = triangulate([r for _, _, r, _ in kept], audio, config.sigma_audio)
+    return None if solved is None else solved[0]
+
+
+def _worst(kept: list, point: np.ndarray) -> tuple[int, float]:
+    """The index of the candidate whose image position is farthest from `point`'s projection, and that
+    distance px."""
+    distances = [_pixel_distance(v.camera, point, uv) for v, uv, _, _ in kept]
+    worst = int(np.argmax(distances))
+    return worst, distances[worst]
 
 
 def _start(kf: ConstantVelocityKalman, rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:

@@ -213,6 +213,52 @@ def test_cameras_on_another_speaker_are_dropped(rig):
     assert loose[30:].max() > 0.5  # the swapped pair carries person1 onto person2
 
 
+def _stuck(rig) -> tuple[dict, dict]:
+    """The walking talker's tracks where cam3's tracker stops on the background from frame 30: its
+    estimate stays 60 px right of where it lost the face (quality still high, state `no-face`), its 3D
+    point on that ray at the talker's depth."""
+    n, config = 60, FusionConfig()
+    t = np.arange(n) / FPS
+    tracks = {}
+    for name, camera in rig.cameras.items():
+        uv, xyz, state = camera.project(_path(t)), _mouth(t, config), ["track"] * n
+        if name == "cam3":
+            uv[30:] = uv[30] + [60.0, 0.0]
+            centre = camera.center.numpy()
+            xyz[30:] = centre + float(camera.depth(_path(t[30:31]))[0]) * (
+                camera.backproject(uv[30:], np.ones(n - 30)) - centre)
+            state[30:] = ["no-face"] * 30
+        tracks[name] = [Track("p", np.arange(n), t, uv, xyz, np.full(n, 0.93), state)]
+    return tracks, {c: t for c in rig.cameras}
+
+
+def test_a_camera_on_the_background_is_left_out_by_the_others_agreement(rig):
+    """Triangulated with the two right cameras, the stuck camera is not the farthest from the point, so
+    dropping the farthest keeps it and follows it; leaving out the camera without which the others agree
+    (the default while one speaker is tracked) keeps cam1 and cam2."""
+    tracks, times = _stuck(rig)
+    for mode in ("single", "leave-one-out"):
+        (fused,) = fuse(tracks, rig, times, FusionConfig(consensus=mode)).tracks
+        error = np.linalg.norm(fused.xyz - _mouth(fused.times, FusionConfig()), axis=1)
+        print(mode, "max error, m:", error[30:].max())
+        assert fused.cameras[31:] == ["cam1+cam2"] * 29 and error[30:].max() < 0.02
+    (farthest,) = fuse(tracks, rig, times, FusionConfig(consensus="farthest")).tracks
+    error = np.linalg.norm(farthest.xyz - _mouth(farthest.times, FusionConfig()), axis=1)
+    print("farthest: max error, m:", error[30:].max(), farthest.cameras[59])
+    assert "cam3" in farthest.cameras[59] and error[30:].max() > 0.3
+
+
+def test_with_several_speakers_the_default_consensus_drops_the_farthest(rig):
+    """On the swapped scene without the rival gate, leaving one out fuses person1 differently; the
+    default ("single") fuses both speakers exactly as dropping the farthest does."""
+    tracks, times = _swapped(rig)
+    runs = {mode: fuse(tracks, rig, times, FusionConfig(consensus=mode, rival_px=0.0)).tracks
+            for mode in ("single", "farthest", "leave-one-out")}
+    same = [[a.cameras == b.cameras and np.array_equal(a.xyz, b.xyz) for a, b in zip(runs[mode], runs["farthest"])]
+            for mode in ("single", "leave-one-out")]
+    assert same == [[True, True], [False, True]]
+
+
 def test_a_speaker_who_starts_after_the_reference_frames_has_an_empty_track(rig):
     n = 10
     t = np.arange(n) / FPS
@@ -252,6 +298,8 @@ def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
         FusionConfig(rival_px=-1.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.feedback: expected one of off, on, single, got True"):
         FusionConfig(feedback=True)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"FusionConfig\.consensus: expected one of farthest, leave-one-out, single"):
+        FusionConfig(consensus="best")  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,9 @@ from ..kalman import KalmanNoise
 from ..tracks import Track
 from ._audio import audio_track
 
-AUDIO_ONLY = KalmanNoise(accel=0.1, sigma_audio=0.1, min_confidence=6.0)
-"""The audio-only filter's noise levels (tuned on the training split; docs/evaluation.md)."""
+AUDIO_ONLY = KalmanNoise(accel=0.01, sigma_audio=0.3, min_confidence=2.0)
+"""The audio-only filter's noise levels: weak peaks used from confidence 2 (gated as the tracker's), a
+slow motion and a weak audio point, chosen on validation scenes (stop 31; docs/evaluation.md)."""
 
 
 def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio", depth: str = "ray",
