@@ -21,6 +21,7 @@ from pathlib import Path
 from unittest import mock
 
 import numpy as np
+import torch
 
 import stnet.tracker
 from avgeom import AcousticSetup
@@ -42,7 +43,7 @@ class _Recording(DepthTrack):
         self.inputs: list[tuple] = []
 
     def update(self, gcc, uv, t):
-        self.inputs.append((gcc.clone(), np.array(uv, dtype=float), float(t)))
+        self.inputs.append((gcc.clone(), torch.as_tensor(uv, dtype=torch.float64).numpy().copy(), float(t)))
         return super().update(gcc, uv, t)
 
 
@@ -101,14 +102,20 @@ def main() -> None:
             errors.append(float(np.mean(e)) if e else math.nan)
         rows.append((seq.name, cam, errors))
         print(f"| {seq.name} {cam} | " + " | ".join(f"{x:.3f}" for x in errors) + " |", flush=True)
-    print("\n| views | n | " + " | ".join(name for name, _ in variants) + " |")
-    print("|---|---|" + "---|" * len(variants))
+    print_means(rows, [name for name, _ in variants], 4)
+
+
+def print_means(rows: list[tuple[str, str, list[float]]], names: list[str], digits: int) -> None:
+    """The table of the mean per variant over the views [(sequence, camera, one value per variant)] of
+    each scene kind (the sequence name without its seed), each camera, and all."""
+    print("\n| views | n | " + " | ".join(names) + " |")
+    print("|---|---|" + "---|" * len(names))
     kinds = sorted({name.rsplit("-", 1)[0] for name, _, _ in rows})
     groups = [(kind, [r for r in rows if r[0].rsplit("-", 1)[0] == kind]) for kind in kinds]
     groups += [(c, [r for r in rows if r[1] == c]) for c in sorted({r[1] for r in rows})] + [("all", rows)]
     for label, group in groups:
         means = np.nanmean(np.array([r[2] for r in group]), axis=0)
-        print(f"| {label} | {len(group)} | " + " | ".join(f"{m:.4f}" for m in means) + " |")
+        print(f"| {label} | {len(group)} | " + " | ".join(f"{m:.{digits}f}" for m in means) + " |")
 
 
 if __name__ == "__main__":

@@ -102,6 +102,13 @@ class ConstantVelocityKalman:
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
 
+    def diffuse(self, dt: float, accel: float) -> None:
+        """Add the process noise of a further white acceleration `accel` m^2/s^3 over dt >= 0 seconds to the
+        covariance: `predict(dt)` then `diffuse(dt, a)` equals predicting with noise.accel + a."""
+        if self.P is None:
+            return
+        self.P = self.P + transition(dt, accel)[1]
+
     def confine(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """Keep the position inside the box [lo, hi] (3,) m, a coordinate outside clipped to it and its
         velocity set to 0, and the speed at most `noise.max_speed` (a silent speaker's track must not

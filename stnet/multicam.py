@@ -28,7 +28,9 @@ reference camera's frame times (the first camera given), per speaker:
    its ray, which the filter's motion carries (on validation scenes the full weight let a lone camera's
    depth throw the point hundreds of pixels off in the other cameras).
 4. **Smoothing.** The same measurements update a constant-velocity Kalman filter of the head
-   (`stnet.kalman`, motion noise `kalman`), kept in the rig's source box; it restarts at the
+   (`stnet.kalman`, motion noise `kalman`; `single_accel` on frames where one speaker is tracked and
+   two or more cameras fix the point: a livelier filter that follows a walker without lag, while a lone
+   camera's depth is still carried by the slower motion), kept in the rig's source box; it restarts at the
    triangulated point when two or more cameras agree on one farther than `kalman.restart_m` from it,
    and stays where it is (velocity 0, state `coast`) while no camera is kept.
 5. **The mouth.** The sound, and the ground truth, come from the mouth, on the front of the head:
@@ -114,7 +116,10 @@ class FusionConfig:
     the others' point has the smallest largest residual; "single" (the default): leave-one-out while
     one speaker is tracked, else farthest (stop 31: with one speaker, the others' agreement tells the
     camera on the background; with several, two cameras on the same wrong person agree too:
-    docs/tracker.md)."""
+    docs/tracker.md). single_accel: the fused filter's motion noise (m^2/s^3, at least kalman.accel) on
+    frames where one speaker is tracked and two or more cameras fix the point, instead of kalman.accel
+    (1.0, stop 31: with one speaker no camera can pull the track onto someone else, so it may follow a
+    walker closely; docs/tracker.md)."""
 
     sigma_px: float = 2.0
     quality_weights: bool = True
@@ -133,15 +138,20 @@ class FusionConfig:
     feedback: Feedback = "single"
     rival_px: float = 20.0
     consensus: Consensus = "single"
+    single_accel: float = 1.0
 
     def __post_init__(self) -> None:
         if self.feedback not in FEEDBACK:
             raise ValueError(f"FusionConfig.feedback: expected one of {', '.join(FEEDBACK)}, got {self.feedback!r}")
         if self.consensus not in CONSENSUS:
             raise ValueError(f"FusionConfig.consensus: expected one of {', '.join(CONSENSUS)}, got {self.consensus!r}")
-        for name in ("sigma_px", "sigma_audio", "sigma_audio_single", "gate_px", "max_gap_s", "walk_speed"):
+        for name in ("sigma_px", "sigma_audio", "sigma_audio_single", "gate_px", "max_gap_s", "walk_speed",
+                     "single_accel"):
             real_field(getattr(self, name), f"FusionConfig.{name}", 0.0, ends="(]")
         real_field(self.rival_px, "FusionConfig.rival_px", 0.0)
+        if not self.single_accel >= self.kalman.accel:
+            raise ValueError(f"FusionConfig.single_accel: expected at least kalman.accel ({self.kalman.accel:g} "
+                             f"m^2/s^3), got {self.single_accel!r}")
         real_field(self.min_quality, "FusionConfig.min_quality", 0.0, 1.0)
         real_field(self.mouth_drop_m, "FusionConfig.mouth_drop_m", -0.5, 0.5)
         real_field(self.mouth_forward_m, "FusionConfig.mouth_forward_m", 0.0, 0.5)
@@ -336,18 +346,20 @@ class _SpeakerFusion:
         self.drop = np.array([0.0, 0.0, config.mouth_drop_m])
         self.facing = np.zeros(2)
         self.last: float | None = None
+        self.dt = 0.0  # s since the previous predict
 
     def predict(self, t: float) -> np.ndarray | None:
         """Move the filter to `t` s; the predicted face-box centre (3,) m, None before the filter starts."""
+        self.dt = 0.0 if self.last is None else max(0.0, t - self.last)
         if self.last is not None:
-            self.kf.predict(max(0.0, t - self.last))
+            self.kf.predict(self.dt)
         self.last = t
         return None if self.kf.x is None else self.kf.position
 
     def update(self, views: Sequence[_Camera], rivals: Sequence[np.ndarray] = (), alone: bool = True) -> _Step:
         """Fuse the `views`' estimates at the time of the last `predict`; `rivals`: the other speakers'
         predicted face-box centres (3,) m (`FusionConfig.rival_px`); `alone`: whether this speaker is
-        the only one tracked on the frame (`FusionConfig.consensus` "single")."""
+        the only one tracked on the frame (`FusionConfig.consensus` "single", `single_accel`)."""
         config, kf, t = self.config, self.kf, self.last
         assert t is not None, "predict first"
         candidates = []
@@ -373,6 +385,8 @@ class _SpeakerFusion:
                                 and np.linalg.norm(point - kf.position) > config.kalman.restart_m):
                 _start(kf, rows)
             else:
+                if alone and len(kept) >= 2:  # a point fixed by the cameras, no one else to be pulled onto
+                    kf.diffuse(self.dt, config.single_accel - config.kalman.accel)
                 for z, H, R in rows:
                     kf.update(z, H, R)
             kf.confine(self.lo, self.hi)
@@ -405,8 +419,9 @@ def _fuse_frame(fusers: Mapping[str, _SpeakerFusion], t: float,
                 views: Mapping[str, Sequence[_Camera]]) -> dict[str, _Step]:
     """One reference frame at `t` s: every speaker of `views` {speaker: its cameras' views} predicted to
     `t`, then fused, each against the others' predicted heads."""
+    alone = len(views) == 1
     heads = {s: fusers[s].predict(t) for s in views}
-    return {s: fusers[s].update(vs, [h for r, h in heads.items() if r != s and h is not None], len(views) == 1)
+    return {s: fusers[s].update(vs, [h for r, h in heads.items() if r != s and h is not None], alone)
             for s, vs in views.items()}
 
 

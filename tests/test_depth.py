@@ -255,6 +255,19 @@ def test_mahalanobis_distance_is_the_textbook_one(seed):
     assert kf.distance2(z, H, R) == pytest.approx(float(v @ np.linalg.inv(H @ kf.P[:3, :3] @ H.T + R) @ v), rel=1e-9)
 
 
+@given(st.integers(0, 2**31 - 1))
+def test_diffusing_after_a_prediction_is_predicting_with_the_summed_noise(seed):
+    rng = np.random.default_rng(seed)
+    a, extra, dt = (float(v) for v in rng.uniform([0.01, 0.0, 0.0], [1.0, 5.0, 0.5]))
+    x0 = rng.normal(size=3)
+    one, both = ConstantVelocityKalman(KalmanNoise(accel=a)), ConstantVelocityKalman(KalmanNoise(accel=a + extra))
+    for kf in (one, both):
+        kf.start(x0, np.eye(3) * 0.04)
+        kf.predict(dt)
+    one.diffuse(dt, extra)
+    assert np.allclose(one.P, both.P, rtol=1e-12, atol=1e-15) and np.array_equal(one.x, both.x)
+
+
 def test_transition_of_zero_time_is_the_identity():
     F, Q = transition(0.0, 1.0)
     assert np.array_equal(F, np.eye(6)) and not Q.any()

@@ -173,7 +173,9 @@ def test_a_camera_left_alone_keeps_the_fused_depth(rig):
     assert fused.cameras[30:] == ["cam1"] * 30 and fused.state[30:] == ["single"] * 30  # stray and clamped: out
     error = np.linalg.norm(fused.xyz - _mouth(fused.times, FusionConfig()), axis=1)
     print("fused error with cam1 alone, m: max", error[30:].max())
-    assert error[30:].max() < 0.15
+    # 1.2 s alone with a depth 1 m off: with one speaker the livelier filter (single_accel) lets the point
+    # drift 0.22 m, the several-speaker level 0.12 m
+    assert error[30:].max() < 0.25
     # weighed as when several cameras agree, that one camera's depth pulls the point along its ray
     (pulled,) = fuse(tracks, rig, times, FusionConfig(sigma_audio_single=0.3)).tracks
     assert np.linalg.norm(pulled.xyz - _mouth(pulled.times, FusionConfig()), axis=1)[50:].min() > 0.4
@@ -259,6 +261,36 @@ def test_with_several_speakers_the_default_consensus_drops_the_farthest(rig):
     assert same == [[True, True], [False, True]]
 
 
+def _turning(t: np.ndarray) -> np.ndarray:
+    """Face-box centre (T, 3) m of a talker who walks towards +y at 0.5 m/s and turns to +x at frame 30."""
+    before, after = np.minimum(t, 30 / FPS), np.maximum(t - 30 / FPS, 0.0)
+    return np.stack([1.2 + 0.5 * after, -1.3 + 0.5 * before, np.full_like(t, 0.95)], axis=1)
+
+
+def test_a_lone_walker_who_turns_is_followed_without_lag(rig):
+    """With one speaker the fused filter moves with `single_accel` (1 m^2/s^3): after a turn the fused head
+    stays within 2 px of the walker in every camera (1.4); with the several-speaker level (0.1) it lags 3 px."""
+    n = 60
+    t = np.arange(n) / FPS
+    rng = np.random.default_rng(1)
+    tracks = {name: [Track("p", np.arange(n), t, camera.project(_turning(t)) + rng.normal(0, 0.5, (n, 2)),
+                           _turning(t) + np.array([0.0, 0.0, -0.056]), np.full(n, 0.95), ["track"] * n)]
+              for name, camera in rig.cameras.items()}
+    worst = {}
+    for accel in (FusionConfig.single_accel, FusionConfig().kalman.accel):
+        result = fuse(tracks, rig, {c: t for c in rig.cameras}, FusionConfig(single_accel=accel))
+        worst[accel] = max(np.linalg.norm(result.per_camera[c][0].uv - camera.project(_turning(t)), axis=1)[30:].max()
+                           for c, camera in rig.cameras.items())
+    print("largest image error after the turn, px, by accel:", worst)
+    assert worst[1.0] < 2.0 and worst[0.1] > 2.5
+
+
+def test_several_speakers_are_fused_with_the_slower_filter(rig):
+    tracks, times = _swapped(rig)
+    a, b = (fuse(tracks, rig, times, FusionConfig(single_accel=x)).tracks for x in (1.0, 5.0))
+    assert all(np.array_equal(x.xyz, y.xyz) for x, y in zip(a, b, strict=True))
+
+
 def test_a_speaker_who_starts_after_the_reference_frames_has_an_empty_track(rig):
     n = 10
     t = np.arange(n) / FPS
@@ -296,6 +328,8 @@ def test_fusion_refuses_unknown_cameras_and_bad_settings(rig, scene):
         FusionConfig(sigma_audio_single=-1.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.rival_px"):
         FusionConfig(rival_px=-1.0)
+    with pytest.raises(ValueError, match=r"FusionConfig\.single_accel"):
+        FusionConfig(single_accel=0.0)
     with pytest.raises(ValueError, match=r"FusionConfig\.feedback: expected one of off, on, single, got True"):
         FusionConfig(feedback=True)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"FusionConfig\.consensus: expected one of farthest, leave-one-out, single"):

@@ -1,6 +1,6 @@
 """The variant syntax of the tuning benchmarks (`benchmarks.tune_tracker.parse_changes`), shared by
-`tune_tracker`, `tune_depth` and `tune_fusion`: each value is read as its field's type, and their recorded
-inputs (`benchmarks._cache.cached`)."""
+`tune_tracker`, `tune_depth`, `tune_fusion` and `tune_ao`: each value is read as its field's type; their
+recorded inputs (`benchmarks._cache.cached`); the audio-only replay."""
 
 from __future__ import annotations
 
@@ -42,3 +42,22 @@ def test_recorded_inputs_are_made_once_and_never_half_written(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         cached(tmp_path / "other.pkl", fails)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["inputs"]
+
+
+def test_audio_only_replay_with_todays_levels_is_the_baseline_itself(rig):
+    """`benchmarks.tune_ao` replays the recorded audio-only inputs through a new filter: with the default
+    levels it must give back the baseline's own track, and other levels must change it."""
+    import numpy as np
+
+    from benchmarks.tune_ao import record, replay
+    from stnet.baselines.ao import AUDIO_ONLY
+    from tests._scenes import CAM, BlobSequence
+
+    seq = BlobSequence(rig, frames=24, offset=0.4)
+    track, inputs = record(seq, CAM)
+    assert len(inputs) == sum(s != "no-audio" for s in track.state) >= 10
+    again = replay(track, inputs, seq, CAM, AUDIO_ONLY)
+    assert np.array_equal(again.uv, track.uv, equal_nan=True) and again.state == track.state
+    deaf = KalmanNoise(accel=0.1, sigma_audio=0.01, min_confidence=50.0, full_confidence=50.0)
+    slow = replay(track, inputs, seq, CAM, deaf)
+    assert not np.allclose(slow.xyz, track.xyz, equal_nan=True)
