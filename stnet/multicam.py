@@ -367,12 +367,12 @@ class _SpeakerFusion:
             obs = v.at(t, config.max_gap_s)
             if obs is None or not np.isfinite(obs[1]).all():
                 continue
-            uv, direction, point, q, state = obs
+            uv, direction, own, q, state = obs
             if q < config.min_quality or set(state.split("+")) & set(config.drop_tags):
                 continue
             if self._on_rival(v.camera, uv, rivals):
                 continue
-            candidates.append((v, uv, _ray(v, direction, q, config), point))
+            candidates.append((v, uv, _ray(v, direction, q, config), own))
         leave_one_out = config.consensus == "leave-one-out" or (config.consensus == "single" and alone)
         kept, point = _consensus(candidates, self.drop, config, leave_one_out)
         used, state, residual = [], "coast", math.nan
@@ -596,7 +596,7 @@ def track_cameras(model: STNet, sequence: Recording, cameras: Sequence[str] | No
             fusers.setdefault(speaker, _SpeakerFusion(rig, fusion))
         for speaker, step in _fuse_frame(fusers, float(t), views).items():
             steps.setdefault(speaker, []).append((k, float(t), step))
-            if feedback and step.state == "fused":
+            if feedback and step.state == "fused" and step.head is not None:
                 for stream in streams:
                     if stream.name not in step.cameras:
                         stream.recentre(speaker, step.head, fusion.gate_px)
