@@ -18,15 +18,14 @@ import argparse
 from pathlib import Path
 from unittest import mock
 
-import torch
-
 import stnet.baselines.ao
 from avgeom import AcousticSetup
 from benchmarks._cache import cached
 from benchmarks.tune_depth import _Recording, parse_variant, print_means
+from stnet.baselines.ao import filtered_estimate
 from stnet.commands.eval import load_sources, select_views
 from stnet.data import Sequence
-from stnet.depth import MOUTH_OFFSET_M, DepthTrack
+from stnet.depth import DepthTrack
 from stnet.evaluate import default_depths, ground_truth, score
 from stnet.kalman import KalmanNoise
 from stnet.tracks import Track
@@ -55,9 +54,7 @@ def replay(track: Track, inputs: list[tuple], sequence: Sequence, cam: str, nois
     uv, xyz, states = track.uv.copy(), track.xyz.copy(), list(track.state)
     heard = [i for i, s in enumerate(states) if s != "no-audio"]
     for i, (gcc, peak, t) in zip(heard, inputs, strict=True):
-        xyz[i], _, trusted = filt.update(gcc, peak, t)
-        uv[i] = camera.project(torch.from_numpy(xyz[i] + [0.0, 0.0, -MOUTH_OFFSET_M])).numpy()
-        states[i] = "track" if trusted else "no-depth"
+        uv[i], xyz[i], states[i] = filtered_estimate(filt, camera, gcc, peak, t)
     return Track(track.speaker, track.frames, track.times, uv, xyz, state=states)
 
 

@@ -470,8 +470,8 @@ def _consensus(candidates: list, drop: np.ndarray, config: FusionConfig,
     a camera is dropped: the farthest, or with `leave_one_out` (and three or more left) the one without
     which the others' point has the smallest largest residual."""
     kept = list(candidates)
+    point = _triangulated(kept, drop, config) if kept else None
     while kept:
-        point = _triangulated(kept, drop, config)
         if point is None:
             return kept, None
         if len(kept) < 2:
@@ -479,13 +479,18 @@ def _consensus(candidates: list, drop: np.ndarray, config: FusionConfig,
         worst, residual = _worst(kept, point)
         if residual <= config.gate_px:
             return kept, point
+        rest_point = None
         if leave_one_out and len(kept) >= 3:
             rests = [kept[:i] + kept[i + 1:] for i in range(len(kept))]
             points = [_triangulated(rest, drop, config) for rest in rests]
             spreads = [_worst(rest, p)[1] if p is not None else math.inf for rest, p in zip(rests, points)]
             if math.isfinite(min(spreads)):
                 worst = int(np.argmin(spreads))
+                rest_point = points[worst]  # the rest's point, triangulated already
         kept.pop(worst)
+        if rest_point is None and kept:
+            rest_point = _triangulated(kept, drop, config)
+        point = rest_point
     return kept, None
 
 

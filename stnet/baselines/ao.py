@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 
-from avgeom import STGCF, AcousticSetup, GCCStream, MapGrid, Selection, StGCFStream, image_grid
+from avgeom import STGCF, AcousticSetup, Camera, GCCStream, MapGrid, Selection, StGCFStream, image_grid
 
 from ..data import Sequence
 from ..depth import MOUTH_OFFSET_M, DepthTrack, pooled_gcc
@@ -40,7 +41,6 @@ def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio
     grid = MapGrid(camera, image_grid(camera.width, camera.height), depths, setup)
     full = StGCFStream(stream, grid, selection=STGCF if depth == "planes" else Selection(m2=3))
     track3d = DepthTrack(camera, setup, sequence.rig.source_box, noise=noise, ray_measures=False)
-    face_up = torch.tensor([0.0, 0.0, -MOUTH_OFFSET_M], dtype=torch.float64)
 
     def locate(newest: int) -> tuple[Any, Any, str]:
         res = full.at_audio_frame(newest)
@@ -49,8 +49,18 @@ def track_stgcf(sequence: Sequence, cam: str, depths: Any, speaker: str = "audio
             return res.peak_uv.numpy(), xyz.numpy(), "track"
         pooled = pooled_gcc(stream.window(newest, full.m1), full.m1 - 1 - res.t)
         f = stream.framing
-        xyz, _, trusted = track3d.update(pooled, res.peak_uv, (newest * f.hop + f.length) / f.fs)
-        uv = camera.project(torch.from_numpy(xyz) + face_up)
-        return uv.numpy(), xyz, "track" if trusted else "no-depth"
+        return filtered_estimate(track3d, camera, pooled, res.peak_uv, (newest * f.hop + f.length) / f.fs)
 
     return audio_track(sequence, cam, stream, full.m1, locate, speaker)
+
+
+def filtered_estimate(track3d: DepthTrack, camera: Camera, gcc: torch.Tensor, peak_uv: Any,
+                      t: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """One frame of the "ray" audio-only estimate: the audio-only `track3d` updated with the pooled GCC
+    (1, P, width), the stGCF peak pixel (2,) and the time t s; (uv (2,) px: the filtered source raised by
+    the mouth-to-face offset, xyz (3,) m: the source, state "track", or "no-depth" where the audio was not
+    trusted)."""
+    xyz, _, trusted = track3d.update(gcc, peak_uv, t)
+    uv = camera.project(torch.from_numpy(xyz + np.array([0.0, 0.0, -MOUTH_OFFSET_M])))
+    return uv.numpy(), xyz, "track" if trusted else "no-depth"
+
